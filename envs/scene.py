@@ -1,0 +1,264 @@
+"""The scene: the Kaleido stand-in with its e-skin, a floor, a table and a box, built with MjSpec.
+
+Sizes and masses are named constants; the docstring of each says why it was chosen.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+import importlib.resources
+
+import mujoco
+import numpy as np
+
+from lerobot_tact.envs import names
+from lerobot_tact.envs.skin import add_skin_to_spec
+from lerobot_tact.envs.skin_layout import SkinLayout, default_skin_layout
+from lerobot_tact.errors import TactError
+
+TABLE_HEIGHT = 0.72
+"""Table top height [m]: a little below the robot's waist, so the forearms reach the box's top edge and sides."""
+
+TABLE_SIZE = (0.70, 1.20)
+"""Table top depth (x) and width (y) [m]; wide enough for the lateral box positions p in [-0.25, 0.25] m."""
+
+TABLE_NEAR_EDGE_X = 0.32
+"""x of the table's near edge [m]: just clear of the robot's knees."""
+
+BOX_X = 0.50
+"""x of the box centre [m]: within forearm reach of the standing robot."""
+
+REORIENT_BOX_SIZE = (0.16, 0.30, 0.36)
+"""Reorientation box (depth x, width y, height z) [m]: upright, taller than deep, so tipping it 90 degrees over
+its far bottom edge lays it on its back; its top edge is at the robot's forearm height."""
+
+REORIENT_BOX_MASS = 1.0
+"""Reorientation box mass [kg] (a light cardboard box)."""
+
+LIFT_BOX_WIDTHS = {"small": 0.44, "medium": 0.27, "large": 0.21}
+"""The paper's fragile boxes, by the paper's names [m] (its "small" is the widest, 440 mm)."""
+
+LIFT_BOX_DEPTH_HEIGHT = (0.22, 0.20)
+"""Lift box depth (x) and height (z) [m]."""
+
+LIFT_BOX_MASS = 0.4
+"""Lift box mass [kg]: thin paper walls."""
+
+SIZE_SCALE_RANGE = (0.92, 1.08)
+"""Allowed box size scales (the paper's -8 % .. +8 %)."""
+
+SPONGE_SOLREF = (0.05, 1.0)
+SPONGE_SOLIMP = (0.0, 0.95, 0.02, 0.5, 2.0)
+"""Sponge-like soft contact on the box faces: about 4 mm of penetration at 30 N (MuJoCo notes)."""
+
+TEXTURES = ("sponge", "checker_yellow", "checker_red")
+"""Box textures of the paper's texture study; ``sponge`` is the training texture."""
+
+TASK_BOXES = ("reorient", "lift")
+
+_TEXTURE_RGB = {
+    "sponge": ((0.85, 0.72, 0.35), (0.65, 0.50, 0.20)),
+    "checker_yellow": ((0.95, 0.85, 0.10), (0.15, 0.15, 0.15)),
+    "checker_red": ((0.85, 0.10, 0.10), (0.95, 0.95, 0.95)),
+}
+
+
+@dataclasses.dataclass(frozen=True)
+class SceneOptions:
+    """What varies between scenes (each field is validated).
+
+    Attributes:
+        box: ``reorient`` (upright box to tip over) or ``lift`` (fragile box to hold up).
+        box_width: lift box width [m] (ignored for ``reorient``).
+        size_scale: scale of all box dimensions (0.92..1.08).
+        texture: one of ``TEXTURES``.
+    """
+
+    box: str = "reorient"
+    box_width: float = LIFT_BOX_WIDTHS["medium"]
+    size_scale: float = 1.0
+    texture: str = "sponge"
+
+    def __post_init__(self):
+        if self.box not in TASK_BOXES:
+            raise TactError(f"unknown box {self.box!r}; valid: {', '.join(TASK_BOXES)}")
+        if self.texture not in TEXTURES:
+            raise TactError(f"unknown texture {self.texture!r}; valid: {', '.join(TEXTURES)}")
+        lo, hi = SIZE_SCALE_RANGE
+        if not lo - 1e-9 <= self.size_scale <= hi + 1e-9:
+            raise TactError(f"size_scale {self.size_scale} outside the allowed range [{lo}, {hi}]")
+        if not 0.15 <= self.box_width <= 0.50:
+            raise TactError(f"box_width {self.box_width} [m] outside [0.15, 0.50]")
+
+    @property
+    def box_size(self) -> tuple[float, float, float]:
+        """Full box dimensions (x, y, z) [m]."""
+        if self.box == "reorient":
+            base = REORIENT_BOX_SIZE
+        else:
+            base = (LIFT_BOX_DEPTH_HEIGHT[0], self.box_width, LIFT_BOX_DEPTH_HEIGHT[1])
+        return tuple(self.size_scale * s for s in base)
+
+    @property
+    def box_mass(self) -> float:
+        """Box mass [kg]."""
+        return REORIENT_BOX_MASS if self.box == "reorient" else LIFT_BOX_MASS
+
+
+STAND_JOINTS = {
+    "hip_pitch": -0.30,
+    "knee": 0.60,
+    "ankle_pitch": -0.30,
+}
+"""Leg angles of the ``stand`` keyframe [rad]: knees bent so the IK has room to move the CoM."""
+
+REST_ARM_JOINTS = {
+    "shoulder_pitch": 0.15,
+    "shoulder_roll": 0.20,
+    "shoulder_yaw": 0.0,
+    "elbow": -0.50,
+    "wrist_yaw": 0.0,
+    "wrist_pitch": 0.0,
+    "wrist_roll": 0.0,
+}
+"""Left-arm rest posture [rad] (the right arm is its mirror): arms down and slightly out, clear of the torso."""
+
+_MIRRORED_ARM = ("shoulder_roll", "shoulder_yaw", "wrist_yaw", "wrist_roll")
+
+
+def robot_asset_path() -> str:
+    """Path of the hand-written robot MJCF."""
+    return str(importlib.resources.files("lerobot_tact.envs") / "assets" / "kaleido.xml")
+
+
+def stand_joint_targets() -> dict[str, float]:
+    """Joint angles of the ``stand`` keyframe, by joint name [rad]."""
+    q = {j: 0.0 for j in names.ROBOT_JOINTS}
+    for s in names.SIDES:
+        for j, v in STAND_JOINTS.items():
+            q[f"{s}_{j}"] = v
+        for j, v in REST_ARM_JOINTS.items():
+            q[f"{s}_{j}"] = -v if (s == "r" and j in _MIRRORED_ARM) else v
+    q["neck_pitch"] = 0.45
+    q["l_gripper"] = q["r_gripper"] = 0.0
+    return q
+
+
+def _add_joint_sensors(spec: mujoco.MjSpec) -> None:
+    for j in names.ROBOT_JOINTS:
+        s = spec.add_sensor()
+        s.type = mujoco.mjtSensor.mjSENS_JOINTPOS
+        s.name = f"jointpos_{j}"
+        s.objtype = mujoco.mjtObj.mjOBJ_JOINT
+        s.objname = j
+
+
+def _add_world(spec: mujoco.MjSpec, opts: SceneOptions) -> None:
+    spec.worldbody.add_light(name="sun", pos=[0.5, 0, 3.0], dir=[0, 0, -1], diffuse=[0.8, 0.8, 0.8],
+                             castshadow=False)
+    spec.worldbody.add_light(name="fill", pos=[2.0, 1.5, 2.5], dir=[-0.6, -0.4, -0.7],
+                             diffuse=[0.35, 0.35, 0.35], castshadow=False)
+    grid = spec.add_texture(name="grid", type=mujoco.mjtTexture.mjTEXTURE_2D,
+                            builtin=mujoco.mjtBuiltin.mjBUILTIN_CHECKER, width=256, height=256,
+                            rgb1=[0.32, 0.34, 0.38], rgb2=[0.26, 0.28, 0.31])
+    del grid
+    spec.add_material(name="floor", textures=["", "grid"], texrepeat=[8, 8], reflectance=0.0)
+    floor = spec.worldbody.add_geom(name=names.FLOOR_GEOM, type=mujoco.mjtGeom.mjGEOM_PLANE,
+                                    size=[6, 6, 0.05], material="floor")
+    floor.contype, floor.conaffinity, floor.group = 1, 3, names.WORLD_GEOM_GROUP
+
+    depth, width = TABLE_SIZE
+    table = spec.worldbody.add_body(name=names.TABLE_BODY, pos=[TABLE_NEAR_EDGE_X + depth / 2, 0, 0])
+    top = table.add_geom(name=names.TABLE_GEOM, type=mujoco.mjtGeom.mjGEOM_BOX,
+                         size=[depth / 2, width / 2, 0.02], pos=[0, 0, TABLE_HEIGHT - 0.02],
+                         rgba=[0.55, 0.42, 0.30, 1])
+    top.contype, top.conaffinity, top.group = 1, 3, names.WORLD_GEOM_GROUP
+    for k, (dx, dy) in enumerate([(1, 1), (1, -1), (-1, 1), (-1, -1)]):
+        leg = table.add_geom(name=f"table_leg{k}", type=mujoco.mjtGeom.mjGEOM_BOX,
+                             size=[0.025, 0.025, (TABLE_HEIGHT - 0.04) / 2],
+                             pos=[dx * (depth / 2 - 0.05), dy * (width / 2 - 0.05), (TABLE_HEIGHT - 0.04) / 2],
+                             rgba=[0.45, 0.34, 0.24, 1])
+        leg.contype, leg.conaffinity, leg.group = 1, 3, names.WORLD_GEOM_GROUP
+
+    rgb1, rgb2 = _TEXTURE_RGB[opts.texture]
+    builtin = mujoco.mjtBuiltin.mjBUILTIN_FLAT if opts.texture == "sponge" else mujoco.mjtBuiltin.mjBUILTIN_CHECKER
+    tex = spec.add_texture(name="box_tex", type=mujoco.mjtTexture.mjTEXTURE_CUBE, builtin=builtin,
+                           width=64, height=64, rgb1=list(rgb1), rgb2=list(rgb2))
+    if opts.texture == "sponge":
+        tex.mark = mujoco.mjtMark.mjMARK_RANDOM
+        tex.random = 0.35
+        tex.markrgb = list(rgb2)
+    spec.add_material(name="box", textures=["", "box_tex"], texrepeat=[1, 1] if opts.texture == "sponge" else [3, 3])
+
+    sx, sy, sz = opts.box_size
+    box = spec.worldbody.add_body(name=names.BOX_BODY, pos=[BOX_X, 0.0, TABLE_HEIGHT + sz / 2])
+    box.add_freejoint(name=names.BOX_JOINT)
+    g = box.add_geom(name=names.BOX_GEOM, type=mujoco.mjtGeom.mjGEOM_BOX, size=[sx / 2, sy / 2, sz / 2],
+                     mass=opts.box_mass, material="box", friction=[0.9, 0.02, 0.001],
+                     solref=list(SPONGE_SOLREF), solimp=list(SPONGE_SOLIMP))
+    g.contype, g.conaffinity, g.group = 1, 3, names.WORLD_GEOM_GROUP
+
+    cam = spec.worldbody.add_camera(name=names.VIEWER_CAMERA, pos=[2.3, -1.6, 1.8])
+    cam.mode = mujoco.mjtCamLight.mjCAMLIGHT_TARGETBODY
+    cam.targetbody = names.TORSO_BODY
+    cam.fovy = 45
+
+
+def build_spec(opts: SceneOptions | None = None, layout: SkinLayout | None = None, skin: bool = True,
+               world: bool = True) -> mujoco.MjSpec:
+    """The scene as an MjSpec (robot, skin, joint sensors, and optionally floor/table/box).
+
+    Args:
+        opts: scene options (default: the reorientation box).
+        layout: skin layout (default: the 163-cell Kaleido layout).
+        skin: add the e-skin.
+        world: add the floor, lights, table and box (``False`` gives the robot-only model used by the IK).
+    """
+    opts = SceneOptions() if opts is None else opts
+    spec = mujoco.MjSpec.from_file(robot_asset_path())
+    if skin:
+        add_skin_to_spec(spec, default_skin_layout() if layout is None else layout)
+    _add_joint_sensors(spec)
+    if world:
+        _add_world(spec, opts)
+    return spec
+
+
+def stand_qpos(model: mujoco.MjModel) -> np.ndarray:
+    """qpos of the ``stand`` posture with the soles flat on the floor (box and base placed from qpos0)."""
+    data = mujoco.MjData(model)
+    q = model.qpos0.copy()
+    for j, v in stand_joint_targets().items():
+        q[model.joint(j).qposadr[0]] = v
+    data.qpos[:] = q
+    mujoco.mj_kinematics(model, data)
+    sole_z = min(data.site(names.SOLE_SITES[s]).xpos[2] for s in names.SIDES)
+    foot_x = np.mean([data.site(names.SOLE_SITES[s]).xpos[0] for s in names.SIDES])
+    q[2] -= sole_z
+    # Put the ankles under the base so the CoM lies above the middle of the feet.
+    q[0] -= foot_x - 0.0
+    data.qpos[:] = q
+    mujoco.mj_kinematics(model, data)
+    mujoco.mj_comPos(model, data)
+    q[0] -= data.subtree_com[model.body(names.BASE_BODY).id][0] - np.mean(
+        [data.site(names.SOLE_SITES[s]).xpos[0] for s in names.SIDES]
+    )
+    return q
+
+
+def compile_scene(opts: SceneOptions | None = None, **kwargs) -> mujoco.MjModel:
+    """Compile the scene and add the ``stand`` keyframe (qpos and matching actuator targets)."""
+    spec = build_spec(opts, **kwargs)
+    model = spec.compile()
+    q = stand_qpos(model)
+    ctrl = np.array([q[model.joint(model.actuator(a).trnid[0]).qposadr[0]] for a in range(model.nu)])
+    key = spec.add_key(name=names.KEYFRAME_STAND, qpos=q.tolist(), ctrl=ctrl.tolist())
+    del key
+    return spec.compile()
+
+
+@functools.cache
+def robot_only_model() -> mujoco.MjModel:
+    """The robot alone (no skin, no world): the model the IK uses (the robot is body 1)."""
+    return compile_scene(world=False, skin=False)
