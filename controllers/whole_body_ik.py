@@ -1,0 +1,192 @@
+"""Whole-body inverse kinematics with mink (a QP per control tick, solver daqp).
+
+Tasks (paper §III, HRC/BWC structure): the CoM, both soles (position + orientation), the pelvis orientation,
+the elbows and wrists *relative to the pelvis* (the humanoid's waist link, where the retargeted targets live:
+elbow positions, wrist positions and a low-weight wrist orientation so forearm roll is defined), and a posture
+task that keeps the redundant joints (waist, neck, grippers) near the rest posture.
+
+The IK runs on a robot-only model whose first body is the robot (mink's ``ComTask`` uses the subtree of body
+1). Its floating base is re-seeded from the simulated base every tick; its joint state is the integrated
+command (the usual scheme for position-controlled humanoids), and only joint angles go to the PD actuators.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import mink
+import mujoco
+import numpy as np
+
+from lerobot_tact.errors import TactError
+
+SIDES = ("l", "r")
+
+
+@dataclasses.dataclass(frozen=True)
+class IKParams:
+    """Task weights of the whole-body IK (dimensionless QP costs unless noted).
+
+    Attributes:
+        com_cost: CoM position task.
+        foot_position_cost: sole position tasks.
+        foot_orientation_cost: sole orientation tasks.
+        pelvis_orientation_cost: pelvis orientation task (upright, heading of the feet).
+        elbow_cost: elbow position tasks (relative to the pelvis).
+        wrist_position_cost: wrist position tasks (relative to the pelvis).
+        wrist_orientation_cost: wrist orientation tasks (low: defines forearm roll only).
+        posture_cost: posture task on all joints.
+        damping: Levenberg-Marquardt damping on all dofs.
+        solver: QP solver name for qpsolvers (``daqp`` is the fast one).
+    """
+
+    com_cost: float = 100.0
+    foot_position_cost: float = 200.0
+    foot_orientation_cost: float = 50.0
+    pelvis_orientation_cost: float = 20.0
+    elbow_cost: float = 10.0
+    wrist_position_cost: float = 30.0
+    wrist_orientation_cost: float = 0.5
+    posture_cost: float = 0.05
+    damping: float = 1e-3
+    solver: str = "daqp"
+
+    def __post_init__(self):
+        for f in dataclasses.fields(self):
+            v = getattr(self, f.name)
+            if isinstance(v, float) and v < 0:
+                raise TactError(f"IKParams.{f.name} must be >= 0, got {v}")
+
+
+@dataclasses.dataclass
+class IKTargets:
+    """Targets of one IK tick (world frame unless noted).
+
+    Attributes:
+        com: (3,) CoM position [m].
+        feet: side -> (4, 4) homogeneous sole pose in the world.
+        pelvis_yaw: heading of the pelvis [rad].
+        elbows: side -> (3,) elbow position relative to the pelvis frame [m].
+        wrists: side -> (3,) wrist position relative to the pelvis frame [m].
+        wrist_rotations: side -> (3, 3) wrist orientation relative to the pelvis frame.
+        grippers: side -> opening in [0, 1].
+    """
+
+    com: np.ndarray
+    feet: dict[str, np.ndarray]
+    pelvis_yaw: float
+    elbows: dict[str, np.ndarray]
+    wrists: dict[str, np.ndarray]
+    wrist_rotations: dict[str, np.ndarray]
+    grippers: dict[str, float]
+
+
+def _se3(t: np.ndarray) -> mink.SE3:
+    return mink.SE3.from_rotation_and_translation(mink.SO3.from_matrix(t[:3, :3]), t[:3, 3])
+
+
+class WholeBodyIK:
+    """mink whole-body IK over a robot-only model.
+
+    Args:
+        model: robot-only model, robot as body 1, with sites ``<side>_sole``, ``<side>_elbow``,
+            ``<side>_wrist`` and body ``pelvis``.
+        q_init: (nq,) initial configuration (e.g. the ``stand`` keyframe).
+        params: task weights.
+        gripper_joints: side -> gripper joint name (set directly from the opening command).
+    """
+
+    def __init__(self, model: mujoco.MjModel, q_init: np.ndarray, params: IKParams | None = None,
+                 gripper_joints: dict[str, str] | None = None):
+        self.params = IKParams() if params is None else params
+        if model.body(1).name != "pelvis":
+            raise TactError(f"the IK model's body 1 must be the robot base 'pelvis', got {model.body(1).name!r}")
+        if q_init.shape != (model.nq,):
+            raise TactError(f"q_init has shape {q_init.shape}, expected ({model.nq},)")
+        self.model = model
+        self.configuration = mink.Configuration(model, q_init.copy())
+        p = self.params
+        self.com_task = mink.ComTask(cost=p.com_cost)
+        self.foot_tasks = {
+            s: mink.FrameTask(f"{s}_sole", "site", position_cost=p.foot_position_cost,
+                              orientation_cost=p.foot_orientation_cost, lm_damping=1.0)
+            for s in SIDES
+        }
+        self.pelvis_task = mink.FrameTask("pelvis", "body", position_cost=0.0,
+                                          orientation_cost=p.pelvis_orientation_cost)
+        self.elbow_tasks = {
+            s: mink.RelativeFrameTask(f"{s}_elbow", "site", "pelvis", "body", position_cost=p.elbow_cost,
+                                      orientation_cost=0.0, lm_damping=0.1)
+            for s in SIDES
+        }
+        self.wrist_tasks = {
+            s: mink.RelativeFrameTask(f"{s}_wrist", "site", "pelvis", "body", position_cost=p.wrist_position_cost,
+                                      orientation_cost=p.wrist_orientation_cost, lm_damping=0.1)
+            for s in SIDES
+        }
+        self.posture_task = mink.PostureTask(model, cost=p.posture_cost)
+        self.posture_task.set_target(q_init)
+        self.tasks = [self.com_task, *self.foot_tasks.values(), self.pelvis_task, *self.elbow_tasks.values(),
+                      *self.wrist_tasks.values(), self.posture_task]
+        self.limits = [mink.ConfigurationLimit(model)]
+        self._joint_qadr = np.arange(7, model.nq)
+        self._gripper = {}
+        for s, j in (gripper_joints or {}).items():
+            jid = model.joint(j).id
+            self._gripper[s] = (model.jnt_qposadr[jid], model.jnt_range[jid].copy())
+        self._last_v = np.zeros(model.nv)
+
+    @property
+    def q(self) -> np.ndarray:
+        """Current IK configuration (nq,)."""
+        return self.configuration.q
+
+    def reset(self, q: np.ndarray) -> None:
+        """Reset the IK state to a full configuration (nq,)."""
+        self.configuration.update(q.copy())
+        self.posture_task.set_target(q)
+
+    def solve(self, base_qpos: np.ndarray, targets: IKTargets, dt: float) -> np.ndarray:
+        """One IK tick.
+
+        Args:
+            base_qpos: (7,) simulated floating base (position, quaternion w x y z) to re-seed the IK with.
+            targets: this tick's targets.
+            dt: control period [s].
+
+        Returns:
+            (nq - 7,) joint position commands in the model's joint order.
+        """
+        if dt <= 0:
+            raise TactError(f"dt must be > 0 [s], got {dt}")
+        q = self.configuration.q
+        q[:7] = base_qpos
+        for s, (adr, rng) in self._gripper.items():
+            q[adr] = rng[0] + float(np.clip(targets.grippers[s], 0.0, 1.0)) * (rng[1] - rng[0])
+        self.configuration.update(q)
+        self.com_task.set_target(targets.com)
+        for s in SIDES:
+            self.foot_tasks[s].set_target(_se3(targets.feet[s]))
+            self.elbow_tasks[s].set_target(mink.SE3.from_translation(targets.elbows[s]))
+            self.wrist_tasks[s].set_target(
+                mink.SE3.from_rotation_and_translation(mink.SO3.from_matrix(targets.wrist_rotations[s]),
+                                                       targets.wrists[s])
+            )
+        c, s_ = np.cos(targets.pelvis_yaw / 2), np.sin(targets.pelvis_yaw / 2)
+        self.pelvis_task.set_target(mink.SE3.from_rotation(mink.SO3(np.array([c, 0.0, 0.0, s_]))))
+        v = mink.solve_ik(self.configuration, self.tasks, dt, self.params.solver, damping=self.params.damping,
+                          limits=self.limits)
+        v[:6] = 0.0  # the base is not actuated: its motion comes from the simulation
+        self._last_v = v
+        self.configuration.integrate_inplace(v, dt)
+        return self.configuration.q[7:].copy()
+
+    def residuals(self) -> dict[str, float]:
+        """Position errors of the arm and foot tasks at the current IK state [m], and the CoM error."""
+        cfg = self.configuration
+        out = {"com": float(np.linalg.norm(self.com_task.compute_error(cfg)))}
+        for s in SIDES:
+            out[f"{s}_foot"] = float(np.linalg.norm(self.foot_tasks[s].compute_error(cfg)[:3]))
+            out[f"{s}_elbow"] = float(np.linalg.norm(self.elbow_tasks[s].compute_error(cfg)[:3]))
+            out[f"{s}_wrist"] = float(np.linalg.norm(self.wrist_tasks[s].compute_error(cfg)[:3]))
+        return out

@@ -1,0 +1,359 @@
+"""Gymnasium envs of the paper's box tasks, with the whole-body controller hidden inside ``step``."""
+
+from __future__ import annotations
+
+import functools
+import os
+
+import gymnasium as gym
+import mujoco
+import numpy as np
+
+from lerobot_tact.controllers.admittance import AdmittanceParams
+from lerobot_tact.controllers.retargeting import Calibration
+from lerobot_tact.controllers.whole_body_controller import WholeBodyController, WholeBodyControllerParams
+from lerobot_tact.envs import names
+from lerobot_tact.envs.scene import (
+    LIFT_BOX_WIDTHS,
+    SIZE_SCALE_RANGE,
+    TEXTURES,
+    SceneOptions,
+    compile_scene,
+    robot_only_model,
+)
+from lerobot_tact.envs.skin import Skin
+from lerobot_tact.envs.skin_layout import default_skin_layout
+from lerobot_tact.envs.tasks import LiftTask, ReorientTask, TaskStatus
+from lerobot_tact.errors import TactError
+from lerobot_tact.features import (
+    ACTION_DIM,
+    ENV_CAMERA,
+    ENV_PIXELS_KEY,
+    ENV_STATE_KEY,
+    ENV_TACTILE_KEY,
+    IMAGE_SHAPE,
+    N_CELLS,
+    STATE_DIM,
+    TACTILE_MODES,
+    tactile_dim,
+)
+
+CONTROL_DT = 0.002
+"""Whole-body controller and physics period [s] (500 Hz)."""
+
+ENV_DT = 0.1
+"""Env step [s] (10 Hz policy)."""
+
+TICKS_PER_STEP = round(ENV_DT / CONTROL_DT)
+
+SETTLE_TIME = 0.3
+"""Controller-only time after reset before the first observation [s], so the robot starts balanced."""
+
+BOX_POSITION_RANGE = (-0.2, 0.2)
+"""Range of the lateral box position p sampled when unset [m] (the paper's evaluation range)."""
+
+CARRY_WALK = (-1.0, 0.0, 0.0)
+"""Carry: walk 1 m, relative (x, y, yaw) [m, m, rad]. Backwards: the table stands in front of the robot."""
+
+CARRY_START_HOLD = 1.5
+"""Carry: the walk starts once the box has been held up this long [s]."""
+
+ACTION_LOW = np.array([-0.6, -1.0, -1.0] * 2 + [-1.0] * 6 + [-0.6, -1.0, -1.0] * 2 + [-1.0] * 6 + [0.0, 0.0],
+                      dtype=np.float32)
+ACTION_HIGH = np.array([1.2, 1.0, 1.0] * 2 + [1.0] * 6 + [1.2, 1.0, 1.0] * 2 + [1.0] * 6 + [1.0, 1.0],
+                       dtype=np.float32)
+"""Action bounds: human elbow/wrist positions relative to the human waist [m], rot6d entries, grip triggers."""
+
+TOUCH_MAX = 50.0
+"""Upper bound of the touch intensity in the observation space [mm of virtual indentation]."""
+
+RESET_OPTIONS = ("box_position", "size_scale", "box_width", "texture", "admittance", "calibration")
+
+TASK_NAMES = ("reorient", "lift", "carry")
+
+
+@functools.lru_cache(maxsize=16)
+def _cached_scene(opts: SceneOptions) -> mujoco.MjModel:
+    return compile_scene(opts)
+
+
+class KaleidoBoxEnv(gym.Env):
+    """Whole-body box manipulation by the Kaleido stand-in humanoid with a 163-cell e-skin.
+
+    ## Description
+    A life-size humanoid stands at a table with a box on it (TACT, Murooka et al., RA-L 2025). The policy
+    commands *human* arm poses, as a teleoperator's trackers would; inside ``step`` the whole-body controller
+    retargets them to the robot, applies tactile admittance, balances (LIPM preview control with DCM feedback
+    and foot damping) and solves mink IK at 500 Hz, and MuJoCo simulates 0.1 s (50 ticks of 2 ms).
+
+    Tasks (``task``):
+
+    | task | goal | failure |
+    |---|---|---|
+    | ``reorient`` (``KaleidoBoxReorient-v0``) | tilt the upright box >= 80 deg onto a side face, resting and still | box off the table or lifted clear > 0.5 s, robot falls |
+    | ``lift`` (``KaleidoBoxLift-v0``) | hold the fragile box >= 0.10 m above the table for 3 s | dropped, crushed (> 80 N for > 0.3 s), robot falls |
+    | ``carry`` (``KaleidoBoxCarry-v0``) | lift, then keep holding while the env walks the robot 1 m | as lift |
+
+    ## Action space
+    ``Box(26,)`` float32 (``lerobot_tact.features``): l_elbow xyz, l_wrist xyz, l_wrist rot6d, r_elbow xyz,
+    r_wrist xyz, r_wrist rot6d [m, relative to the human waist], l_grip, r_grip [0..1]. Out-of-bounds actions are
+    clipped (counted in ``info["action_clipped"]``); wrong shapes and NaN/inf raise ``ValueError``.
+
+    ## Observation space
+    ``Dict``: ``agent_pos`` (16,) arm joints [rad] (left 7, right 7) and gripper openings [0..1];
+    ``pixels`` ``{"head": (96, 128, 3) uint8}`` head camera; ``tactile`` (326,) float32 = 163 touch intensities
+    [mm of virtual indentation] then 163 proximity intensities [0..1] ((163,) with ``tactile_mode="touch"``).
+
+    ## Rewards
+    Sum of ``info["reward_*"]``: reorient: ``reward_tilt`` (0.1 x tilt / 90 deg), ``reward_success`` (1),
+    ``reward_fall`` (-1); lift/carry: ``reward_height``, ``reward_success``, ``reward_failure``.
+
+    ## Starting state
+    The robot stands in its ``stand`` keyframe with the controller already balancing (0.3 s settled), arms at
+    the operator's rest pose (``rest_action``). The box stands on the table at lateral position ``p``.
+
+    ## Episode end
+    Terminated on success, failure or a physics divergence (``info["sim_unstable"]``); truncated by the
+    ``TimeLimit`` of ``max_episode_steps``.
+
+    ## Arguments
+    | argument | default | meaning |
+    |---|---|---|
+    | ``task`` | ``"reorient"`` | ``reorient``, ``lift`` or ``carry`` |
+    | ``tactile_mode`` | ``"touch_proximity"`` | or ``"touch"`` (163 values) |
+    | ``image_size`` | ``(96, 128)`` | head camera (H, W) |
+    | ``box_position`` | sampled U(-0.2, 0.2) | lateral box position p [m] (reset option too) |
+    | ``size_scale`` | 1.0 | box size scale, 0.92..1.08 (reset option too) |
+    | ``box_width`` | sampled from the paper's 0.21 / 0.27 / 0.44 m | lift box width [m] (reset option too) |
+    | ``texture`` | ``"sponge"`` | ``sponge``, ``checker_yellow``, ``checker_red`` (reset option too) |
+    | ``admittance`` | True | tactile admittance on/off (reset option too) |
+    | ``calibration`` | HRC defaults | operator calibration: a ``Calibration`` or a JSON path (reset option) |
+    | ``render_size`` | (240, 320) | ``render()`` frame size |
+
+    ## Version history
+    * v0: initial release.
+    """
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": round(1 / ENV_DT)}
+
+    def __init__(self, task: str = "reorient", render_mode: str | None = "rgb_array",
+                 tactile_mode: str = "touch_proximity", image_size: tuple[int, int] = IMAGE_SHAPE[:2],
+                 box_position: float | None = None, size_scale: float = 1.0, box_width: float | None = None,
+                 texture: str = "sponge", admittance: bool = True, calibration=None,
+                 render_size: tuple[int, int] = (240, 320)):
+        if task not in TASK_NAMES:
+            raise TactError(f"unknown task {task!r}; valid: {', '.join(TASK_NAMES)}")
+        if tactile_mode not in TACTILE_MODES:
+            raise TactError(f"unknown tactile_mode {tactile_mode!r}; valid: {', '.join(TACTILE_MODES)}")
+        if render_mode not in (None, "rgb_array"):
+            raise TactError(f"unknown render_mode {render_mode!r}; valid: 'rgb_array' or None")
+        self.task_name = task
+        self.render_mode = render_mode
+        self.tactile_mode = tactile_mode
+        self.image_size = tuple(int(v) for v in image_size)
+        self.render_size = tuple(int(v) for v in render_size)
+        self._defaults = {"box_position": box_position, "size_scale": size_scale, "box_width": box_width,
+                          "texture": texture, "admittance": admittance, "calibration": calibration}
+        self._validate_options(self._defaults)
+        self.task = LiftTask() if task in ("lift", "carry") else ReorientTask()
+        self.task_description = self.task.description + (" Keep holding it while walking." if task == "carry" else "")
+        self.layout = default_skin_layout()
+        h, w = self.image_size
+        n_tac = tactile_dim(tactile_mode)
+        tac_high = np.concatenate([np.full(N_CELLS, TOUCH_MAX), np.ones(n_tac - N_CELLS)]).astype(np.float32)
+        self.observation_space = gym.spaces.Dict({
+            ENV_STATE_KEY: gym.spaces.Box(-np.pi, np.pi, (STATE_DIM,), np.float32),
+            ENV_PIXELS_KEY: gym.spaces.Dict({ENV_CAMERA: gym.spaces.Box(0, 255, (h, w, 3), np.uint8)}),
+            ENV_TACTILE_KEY: gym.spaces.Box(np.zeros(n_tac, np.float32), tac_high, (n_tac,), np.float32),
+        })
+        self.action_space = gym.spaces.Box(ACTION_LOW, ACTION_HIGH, (ACTION_DIM,), np.float32)
+        self.model: mujoco.MjModel | None = None
+        self.data: mujoco.MjData | None = None
+        self.controller: WholeBodyController | None = None
+        self.skin: Skin | None = None
+        self._renderers: dict = {}
+        self._scene: SceneOptions | None = None
+        self._head_option = mujoco.MjvOption()
+        self._head_option.sitegroup[2] = 0  # the skin discs cost 13 ms per head frame; the policy needs none
+        self.episode_options: dict = {}
+        self._walk_started = False
+
+    # ------------------------------------------------------------------ options
+    @staticmethod
+    def _validate_options(opts: dict) -> None:
+        unknown = set(opts) - set(RESET_OPTIONS)
+        if unknown:
+            raise TactError(f"unknown reset options {sorted(unknown)}; valid: {', '.join(RESET_OPTIONS)}")
+        p = opts.get("box_position")
+        if p is not None and not (np.isfinite(p) and -0.3 <= p <= 0.3):
+            raise TactError(f"box_position {p} [m] outside [-0.3, 0.3]")
+        s = opts.get("size_scale")
+        if s is not None and not SIZE_SCALE_RANGE[0] - 1e-9 <= s <= SIZE_SCALE_RANGE[1] + 1e-9:
+            raise TactError(f"size_scale {s} outside {SIZE_SCALE_RANGE}")
+        tex = opts.get("texture")
+        if tex is not None and tex not in TEXTURES:
+            raise TactError(f"unknown texture {tex!r}; valid: {', '.join(TEXTURES)}")
+
+    def _resolve_options(self, options: dict | None) -> dict:
+        opts = dict(self._defaults)
+        if options:
+            self._validate_options(options)
+            opts.update({k: v for k, v in options.items() if v is not None})
+        rng = self.np_random
+        if opts["box_position"] is None:
+            opts["box_position"] = float(rng.uniform(*BOX_POSITION_RANGE))
+        if opts["box_width"] is None:
+            opts["box_width"] = float(rng.choice(sorted(LIFT_BOX_WIDTHS.values())))
+        cal = opts["calibration"]
+        if isinstance(cal, str | os.PathLike):
+            cal = Calibration.load(cal)
+        opts["calibration"] = cal
+        return opts
+
+    # ------------------------------------------------------------------ gym API
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        """Reset to a standing robot and a box on the table (options: see the class docstring)."""
+        super().reset(seed=seed)
+        opts = self._resolve_options(options)
+        scene = SceneOptions(box="reorient" if self.task_name == "reorient" else "lift",
+                             box_width=opts["box_width"], size_scale=float(opts["size_scale"]),
+                             texture=opts["texture"])
+        if scene != self._scene or self.model is None:
+            self._load_scene(scene)
+        params = WholeBodyControllerParams(admittance=AdmittanceParams(enabled=bool(opts["admittance"])))
+        self.controller = WholeBodyController(self.model, robot_only_model(), params, opts["calibration"],
+                                              skin=self.skin)
+        m, d = self.model, self.data
+        mujoco.mj_resetDataKeyframe(m, d, m.key(names.KEYFRAME_STAND).id)
+        box_adr = m.jnt_qposadr[m.joint(names.BOX_JOINT).id]
+        d.qpos[box_adr + 1] = opts["box_position"]
+        mujoco.mj_forward(m, d)
+        self.controller.reset(d)
+        for _ in range(round(SETTLE_TIME / CONTROL_DT)):
+            d.ctrl[:] = self.controller.tick(d)
+            mujoco.mj_step(m, d)
+        self.task.reset()
+        self._walk_started = False
+        self.episode_options = {k: v for k, v in opts.items() if k != "calibration"}
+        self._clip_count = 0
+        obs = self._observation()
+        info = {"is_success": False, "episode_options": dict(self.episode_options)}
+        return obs, info
+
+    def step(self, action):
+        """Apply human arm poses for 0.1 s (50 controller ticks at 500 Hz)."""
+        if self.controller is None:
+            raise TactError("call reset() before step()")
+        a = np.asarray(action, dtype=np.float64)
+        if a.shape != (ACTION_DIM,):
+            raise ValueError(f"action has shape {a.shape}; expected ({ACTION_DIM},) (see lerobot_tact.features)")
+        if not np.all(np.isfinite(a)):
+            bad = np.flatnonzero(~np.isfinite(a)).tolist()
+            raise ValueError(f"action contains NaN or inf at indices {bad}; all 26 values must be finite")
+        clipped = np.clip(a, self.action_space.low, self.action_space.high)
+        n_clipped = int(np.sum(clipped != a))
+        self._clip_count += n_clipped
+        self.controller.set_action(clipped)
+        m, d = self.model, self.data
+        unstable = False
+        for _ in range(TICKS_PER_STEP):
+            d.ctrl[:] = self.controller.tick(d)
+            mujoco.mj_step(m, d)
+            if d.warning[mujoco.mjtWarning.mjWARN_BADQACC].number > 0 or not np.all(np.isfinite(d.qpos)):
+                unstable = True
+                break
+        if unstable:
+            mujoco.mj_resetDataKeyframe(m, d, m.key(names.KEYFRAME_STAND).id)
+            mujoco.mj_forward(m, d)
+            status = TaskStatus(False, True, "sim_unstable", {}, {"reward_failure": -1.0})
+        else:
+            status = self.task.evaluate(m, d, ENV_DT)
+            if self.task_name == "carry":
+                status = self._carry(status)
+        obs = self._observation()
+        reward = float(sum(status.rewards.values()))
+        terminated = bool(status.success or status.failed)
+        info = {
+            "is_success": bool(status.success),
+            "fall": bool(status.flags.get("fall", False)),
+            "failure_reason": status.reason,
+            "sim_unstable": unstable,
+            "action_clipped": n_clipped,
+            **status.flags,
+            **status.rewards,
+            **{f"ctrl_{k}": v for k, v in self._scalar_diagnostics().items()},
+        }
+        return obs, reward, terminated, False, info
+
+    def _carry(self, status: TaskStatus) -> TaskStatus:
+        """Carry: start the walk after the box is held; succeed only when the walk is over and it is still held."""
+        held = status.flags.get("box_height", 0.0) > 0.10
+        if not self._walk_started and self.task._held_time >= CARRY_START_HOLD:
+            self.controller.walk_to(*CARRY_WALK)
+            self._walk_started = True
+        walking = self._walk_started and self.controller.is_walking
+        status.flags["walking"] = walking
+        done = self._walk_started and not walking and held
+        status.success = bool(done and not status.failed)
+        status.rewards["reward_success"] = 1.0 if status.success else 0.0
+        return status
+
+    def render(self):
+        """Viewer-camera RGB frame (H, W, 3) uint8 for videos."""
+        if self.model is None:
+            raise TactError("call reset() before render()")
+        r = self._renderer(self.render_size)
+        r.update_scene(self.data, names.VIEWER_CAMERA)
+        return r.render().copy()
+
+    def close(self):
+        """Free the renderers (OpenGL contexts)."""
+        for r in self._renderers.values():
+            r.close()
+        self._renderers = {}
+
+    # ------------------------------------------------------------------ internals
+    @property
+    def rest_action(self) -> np.ndarray:
+        """(26,) action of the operator's neutral pose (arms at rest): holds the robot still."""
+        if self.controller is not None:
+            return self.controller.rest_action.astype(np.float32)
+        from lerobot_tact.controllers.retargeting import rest_action
+
+        return rest_action().astype(np.float32)
+
+    def _load_scene(self, scene: SceneOptions) -> None:
+        self.close()
+        self._scene = scene
+        self.model = _cached_scene(scene)
+        self.data = mujoco.MjData(self.model)
+        self.skin = Skin(self.model, self.layout)
+        self._state_qadr = np.array(
+            [self.model.jnt_qposadr[self.model.joint(j).id] for j in names.ARM_JOINTS]
+        )
+        self._grip = [
+            (self.model.jnt_qposadr[self.model.joint(j).id], self.model.jnt_range[self.model.joint(j).id].copy())
+            for j in names.GRIPPER_JOINTS
+        ]
+
+    def _renderer(self, size):
+        if size not in self._renderers:
+            self._renderers[size] = mujoco.Renderer(self.model, *size)
+        return self._renderers[size]
+
+    def _observation(self) -> dict:
+        d = self.data
+        grips = [np.clip((d.qpos[a] - r[0]) / (r[1] - r[0]), 0.0, 1.0) for a, r in self._grip]
+        state = np.concatenate([d.qpos[self._state_qadr], grips]).astype(np.float32)
+        r = self._renderer(self.image_size)
+        r.update_scene(d, names.HEAD_CAMERA, scene_option=self._head_option)
+        img = r.render().copy()
+        tactile = np.clip(self.skin.read(d, self.tactile_mode), 0.0, self.observation_space[ENV_TACTILE_KEY].high)
+        return {ENV_STATE_KEY: state, ENV_PIXELS_KEY: {ENV_CAMERA: img}, ENV_TACTILE_KEY: tactile}
+
+    def _scalar_diagnostics(self) -> dict:
+        out = {}
+        for k, v in self.controller.diagnostics.items():
+            if np.isscalar(v) and not isinstance(v, str):
+                out[k] = float(v)
+        return out

@@ -1,0 +1,177 @@
+"""Task logic of the box envs: success, failure and reward terms, evaluated once per env step.
+
+Each task reads the simulation (box pose and velocity, robot pose, skin contact forces) and returns a
+``TaskStatus``. Thresholds are named constants.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import mujoco
+import numpy as np
+
+from lerobot_tact.envs import names
+from lerobot_tact.envs.scene import TABLE_HEIGHT, TABLE_NEAR_EDGE_X, TABLE_SIZE
+
+FALL_PELVIS_HEIGHT = 0.60
+"""The robot has fallen when its pelvis is below this height [m] (standing: 0.92 m) ..."""
+
+FALL_TORSO_TILT = np.deg2rad(40.0)
+"""... or its torso tilts more than this from upright [rad]."""
+
+REORIENT_SUCCESS_TILT = np.deg2rad(80.0)
+"""Box tilt that counts as laid on its side [rad] (the task asks for 90 degrees)."""
+
+STILL_LINEAR_SPEED = 0.05
+STILL_ANGULAR_SPEED = 0.5
+"""A box below these speeds [m/s], [rad/s] is nearly still."""
+
+ON_TABLE_TOLERANCE = 0.015
+"""The box rests on the table when its lowest corner is within this of the table top [m]."""
+
+LIFTED_CLEAR_HEIGHT = 0.02
+LIFTED_CLEAR_TIME = 0.5
+"""Reorientation fails when the box's lowest corner is this far above the table [m] for this long [s]."""
+
+LIFT_HEIGHT = 0.10
+LIFT_HOLD_TIME = 3.0
+"""Lift succeeds when the box bottom is this far above the table [m] for this long [s]."""
+
+CRUSH_FORCE = 80.0
+CRUSH_TIME = 0.3
+"""A fragile box is crushed when the robot squeezes it with more than this total normal force [N] for longer than
+this [s] (holding 0.4 kg with friction 0.9 needs about 5 N)."""
+
+
+@dataclasses.dataclass
+class TaskStatus:
+    """Outcome of one env step.
+
+    Attributes:
+        success: the task is accomplished.
+        failed: the episode cannot succeed any more (a reason is given).
+        reason: failure reason (``fall``, ``box_off_table``, ``lifted_clear``, ``dropped``, ``crushed``) or "".
+        flags: task flags for ``info`` (``box_tilt`` [deg], ``dropped``, ``crushed``, ...).
+        rewards: reward terms; the env reward is their sum.
+    """
+
+    success: bool
+    failed: bool
+    reason: str
+    flags: dict
+    rewards: dict
+
+
+def robot_fallen(model: mujoco.MjModel, data: mujoco.MjData) -> bool:
+    """Pelvis below ``FALL_PELVIS_HEIGHT`` or torso tilted past ``FALL_TORSO_TILT``."""
+    torso_z = data.body(names.TORSO_BODY).xmat.reshape(3, 3)[:, 2]
+    tilt = np.arccos(np.clip(torso_z[2], -1.0, 1.0))
+    return bool(data.body(names.BASE_BODY).xpos[2] < FALL_PELVIS_HEIGHT or tilt > FALL_TORSO_TILT)
+
+
+def box_state(model: mujoco.MjModel, data: mujoco.MjData) -> dict:
+    """Box pose quantities: tilt [rad], lowest corner height [m], speeds, centre."""
+    b = data.body(names.BOX_BODY)
+    R = b.xmat.reshape(3, 3)
+    half = model.geom_size[model.geom(names.BOX_GEOM).id]
+    corners = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)]) * half
+    world = b.xpos + corners @ R.T
+    vel = np.zeros(6)
+    mujoco.mj_objectVelocity(model, data, mujoco.mjtObj.mjOBJ_BODY, b.id, vel, 0)
+    return {
+        "tilt": float(np.arccos(np.clip(R[2, 2], -1.0, 1.0))),
+        "lowest": float(world[:, 2].min()),
+        "centre": b.xpos.copy(),
+        "lin_speed": float(np.linalg.norm(vel[3:])),
+        "ang_speed": float(np.linalg.norm(vel[:3])),
+    }
+
+
+def over_table(p: np.ndarray) -> bool:
+    """Whether a point's (x, y) lies over the table top."""
+    depth, width = TABLE_SIZE
+    return bool(TABLE_NEAR_EDGE_X <= p[0] <= TABLE_NEAR_EDGE_X + depth and abs(p[1]) <= width / 2)
+
+
+def robot_box_normal_force(model: mujoco.MjModel, data: mujoco.MjData) -> float:
+    """Total normal force between robot geoms and the box [N] (the squeeze on a fragile box)."""
+    box = model.geom(names.BOX_GEOM).id
+    total = 0.0
+    f = np.zeros(6)
+    for i in range(data.ncon):
+        c = data.contact[i]
+        other = c.geom2 if c.geom1 == box else c.geom1 if c.geom2 == box else -1
+        if other >= 0 and model.geom_group[other] == names.ROBOT_GEOM_GROUP:
+            mujoco.mj_contactForce(model, data, i, f)
+            total += abs(f[0])
+    return total
+
+
+class ReorientTask:
+    """Tilt the upright box 90 degrees onto its side, keeping it on the table (paper appendix)."""
+
+    name = "reorient"
+    description = "Tilt the upright box on the table by 90 degrees onto its side using both arms."
+
+    def reset(self) -> None:
+        """Clear timers."""
+        self._clear_time = 0.0
+
+    def evaluate(self, model, data, dt: float) -> TaskStatus:
+        """Evaluate after an env step of length ``dt`` [s]."""
+        s = box_state(model, data)
+        fall = robot_fallen(model, data)
+        on_table = over_table(s["centre"]) and s["lowest"] > TABLE_HEIGHT - 0.03
+        clear = s["lowest"] > TABLE_HEIGHT + LIFTED_CLEAR_HEIGHT
+        self._clear_time = self._clear_time + dt if clear else 0.0
+        resting = abs(s["lowest"] - TABLE_HEIGHT) < ON_TABLE_TOLERANCE
+        still = s["lin_speed"] < STILL_LINEAR_SPEED and s["ang_speed"] < STILL_ANGULAR_SPEED
+        success = (not fall) and s["tilt"] >= REORIENT_SUCCESS_TILT and resting and still and on_table
+        reason = "fall" if fall else "box_off_table" if not on_table else (
+            "lifted_clear" if self._clear_time > LIFTED_CLEAR_TIME else "")
+        flags = {"box_tilt": float(np.rad2deg(s["tilt"])), "box_on_table": on_table, "fall": fall}
+        rewards = {
+            "reward_tilt": 0.1 * min(s["tilt"] / (np.pi / 2), 1.0),
+            "reward_success": 1.0 if success else 0.0,
+            "reward_fall": -1.0 if fall else 0.0,
+        }
+        return TaskStatus(success, bool(reason), reason, flags, rewards)
+
+
+class LiftTask:
+    """Hold a fragile box up with the forearms and wrists for ``LIFT_HOLD_TIME`` without crushing it."""
+
+    name = "lift"
+    description = "Hold up the fragile box with both forearms and wrists without crushing it."
+
+    def reset(self) -> None:
+        """Clear timers."""
+        self._held_time = 0.0
+        self._crush_time = 0.0
+        self.max_held_time = 0.0
+
+    def evaluate(self, model, data, dt: float) -> TaskStatus:
+        """Evaluate after an env step of length ``dt`` [s]."""
+        s = box_state(model, data)
+        fall = robot_fallen(model, data)
+        squeeze = robot_box_normal_force(model, data)
+        self._crush_time = self._crush_time + dt if squeeze > CRUSH_FORCE else 0.0
+        crushed = self._crush_time > CRUSH_TIME
+        lifted = s["lowest"] > TABLE_HEIGHT + LIFT_HEIGHT
+        self._held_time = self._held_time + dt if lifted else 0.0
+        self.max_held_time = max(self.max_held_time, self._held_time)
+        dropped = s["centre"][2] < TABLE_HEIGHT - 0.05 or (not over_table(s["centre"]) and s["lowest"] < 0.5)
+        success = self._held_time >= LIFT_HOLD_TIME and not crushed and not fall
+        reason = "fall" if fall else "crushed" if crushed else "dropped" if dropped else ""
+        flags = {"box_height": float(s["lowest"] - TABLE_HEIGHT), "squeeze_force": squeeze, "dropped": dropped,
+                 "crushed": crushed, "fall": fall, "box_tilt": float(np.rad2deg(s["tilt"]))}
+        rewards = {
+            "reward_height": 0.1 * float(np.clip((s["lowest"] - TABLE_HEIGHT) / LIFT_HEIGHT, 0.0, 1.0)),
+            "reward_success": 1.0 if success else 0.0,
+            "reward_failure": -1.0 if reason else 0.0,
+        }
+        return TaskStatus(success, bool(reason), reason, flags, rewards)
+
+
+TASKS = {"reorient": ReorientTask, "lift": LiftTask}
