@@ -21,7 +21,7 @@ from lerobot_tact.errors import TactError
 
 from .admittance import AdmittanceParams, TactileAdmittance
 from .lag_filter import FirstOrderLag, RotationLag
-from .retargeting import ArmModel, ArmTarget, ArmTargets, Calibration, Retargeter, rest_action
+from .retargeting import ArmModel, ArmTarget, ArmTargets, Calibration, Retargeter
 from .walking_controller import WalkingController, WalkingControllerParams
 from .whole_body_ik import IKParams, IKTargets, WholeBodyIK
 
@@ -43,7 +43,7 @@ class WholeBodyControllerParams:
         admittance: tactile admittance parameters (``enabled=False`` switches it off).
         admittance_period: how often the admittance reads the skin wrenches [s] (the e-skin samples at ~50 Hz).
         ik: IK task weights.
-        walking: walking controller parameters (default: BWC's, with the robot mass read off the model).
+        walking: walking controller parameters (default: BWC's, robot mass from the model, measured_com_tau 0).
         mirror: left-right inversion in the retargeting (the paper used it).
     """
 
@@ -80,6 +80,24 @@ def robot_arm_models(model: mujoco.MjModel, q_stand: np.ndarray) -> dict[str, Ar
     return arms
 
 
+def stand_arm_targets(model: mujoco.MjModel, q_stand: np.ndarray) -> ArmTargets:
+    """The arm targets (pelvis frame) of the ``stand`` keyframe: the pose the rest action holds."""
+    data = mujoco.MjData(model)
+    data.qpos[:] = q_stand
+    mujoco.mj_kinematics(model, data)
+    pel = data.body("pelvis")
+    R = pel.xmat.reshape(3, 3)
+    sides = {}
+    for s in SIDES:
+        sides[_SIDE_NAME[s]] = ArmTarget(
+            elbow=R.T @ (data.site(f"{s}_elbow").xpos - pel.xpos),
+            wrist=R.T @ (data.site(f"{s}_wrist").xpos - pel.xpos),
+            wrist_rot=R.T @ data.site(f"{s}_wrist").xmat.reshape(3, 3) @ WRIST_FRAME_OFFSET.T,
+            gripper_opening=np.array(1.0),
+        )
+    return ArmTargets(**sides)
+
+
 class WholeBodyController:
     """Retargeting + admittance + walking + IK, run every tick.
 
@@ -101,7 +119,7 @@ class WholeBodyController:
         self.q_stand = ik_model.key_qpos[0].copy()
         self.robot_arms = robot_arm_models(ik_model, self.q_stand)
         self.retargeter = Retargeter(self.robot_arms, calibration, mirror=self.params.mirror)
-        self.rest_action = rest_action()
+        self.rest_action = self.retargeter.inverse_map(stand_arm_targets(ik_model, self.q_stand))
         self.ik = WholeBodyIK(ik_model, self.q_stand, self.params.ik,
                               gripper_joints={s: f"{s}_gripper" for s in SIDES})
         self.admittance = TactileAdmittance(self.params.admittance)
@@ -145,7 +163,10 @@ class WholeBodyController:
         com = ik_data.subtree_com[1].copy()
         wp = self.params.walking
         if wp is None:
-            wp = WalkingControllerParams(mass=float(self.ik_model.body_subtreemass[1]))
+            # measured_com_tau = 0: the CoM target restarts from the measured state every tick. With a lag on the
+            # measurement the DCM correction and the stiff position-controlled CoM fought each other and the robot
+            # fell backwards as soon as the arms reached forward (measured: fall at 1.5 s vs. stable).
+            wp = WalkingControllerParams(mass=float(self.ik_model.body_subtreemass[1]), measured_com_tau=0.0)
         self.walking = WalkingController(wp, com[2] - min(f[0][2] for f in feet.values()), feet, self.params.dt,
                                          com_pos=com)
         self.admittance.reset()

@@ -318,9 +318,13 @@ class KaleidoBoxEnv(gym.Env):
         """(26,) action of the operator's neutral pose (arms at rest): holds the robot still."""
         if self.controller is not None:
             return self.controller.rest_action.astype(np.float32)
-        from lerobot_tact.controllers.retargeting import rest_action
+        from lerobot_tact.controllers.retargeting import Retargeter
+        from lerobot_tact.controllers.whole_body_controller import robot_arm_models, stand_arm_targets
 
-        return rest_action().astype(np.float32)
+        model = robot_only_model()
+        q = model.key_qpos[0]
+        retargeter = Retargeter(robot_arm_models(model, q), self._defaults["calibration"])
+        return retargeter.inverse_map(stand_arm_targets(model, q)).astype(np.float32)
 
     def _load_scene(self, scene: SceneOptions) -> None:
         self.close()

@@ -17,21 +17,21 @@ from lerobot_tact.envs.skin import add_skin_to_spec
 from lerobot_tact.envs.skin_layout import SkinLayout, default_skin_layout
 from lerobot_tact.errors import TactError
 
-TABLE_HEIGHT = 0.72
-"""Table top height [m]: a little below the robot's waist, so the forearms reach the box's top edge and sides."""
+TABLE_HEIGHT = 0.76
+"""Table top height [m]: about the robot's hip height, so the hands and forearms reach the box's top edge."""
 
 TABLE_SIZE = (0.70, 1.20)
 """Table top depth (x) and width (y) [m]; wide enough for the lateral box positions p in [-0.25, 0.25] m."""
 
-TABLE_NEAR_EDGE_X = 0.32
+TABLE_NEAR_EDGE_X = 0.26
 """x of the table's near edge [m]: just clear of the robot's knees."""
 
-BOX_X = 0.50
-"""x of the box centre [m]: within forearm reach of the standing robot."""
+BOX_X = 0.40
+"""x of the box centre [m]: its top edge is within hand reach of the standing robot."""
 
-REORIENT_BOX_SIZE = (0.16, 0.30, 0.36)
+REORIENT_BOX_SIZE = (0.12, 0.28, 0.34)
 """Reorientation box (depth x, width y, height z) [m]: upright, taller than deep, so tipping it 90 degrees over
-its far bottom edge lays it on its back; its top edge is at the robot's forearm height."""
+its far bottom edge lays it on its back (it tips past 19 degrees); its top edge is at the robot's chest height."""
 
 REORIENT_BOX_MASS = 1.0
 """Reorientation box mass [kg] (a light cardboard box)."""

@@ -230,8 +230,9 @@ class Skin:
             centroid = pos[cells].mean(axis=0)
             contacts = hits.get(p, [])
             if not contacts:
-                n = nrm[cells].mean(axis=0)
-                out[patch] = PatchWrench(np.zeros(3), np.zeros(3), centroid, n / np.linalg.norm(n), 0.0)
+                n = nrm[cells].mean(axis=0)  # a full wrap's normals cancel: fall back to the first cell's
+                n = n / np.linalg.norm(n) if np.linalg.norm(n) > 1e-6 else nrm[cells[0]]
+                out[patch] = PatchWrench(np.zeros(3), np.zeros(3), centroid, n, 0.0)
                 continue
             w = np.array([max(np.linalg.norm(f), 1e-9) for _, _, f in contacts])
             point = np.sum([wi * pt for wi, (_, pt, _) in zip(w, contacts, strict=True)], axis=0) / w.sum()

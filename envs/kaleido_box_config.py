@@ -1,0 +1,96 @@
+"""LeRobot ``EnvConfig`` for the box envs, registered as ``kaleido_box`` (``lerobot-eval --env.type=kaleido_box``)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from lerobot.configs import FeatureType, PolicyFeature
+from lerobot.envs.configs import EnvConfig
+
+from lerobot_tact.envs.registration import GYM_TASKS, NAMESPACE, register_envs
+from lerobot_tact.errors import TactError
+from lerobot_tact.features import (
+    ACTION,
+    ACTION_DIM,
+    ENV_CAMERA,
+    ENV_PIXELS_KEY,
+    ENV_STATE_KEY,
+    ENV_TACTILE_KEY,
+    IMAGE_SHAPE,
+    OBS_IMAGE_HEAD,
+    OBS_STATE,
+    OBS_TACTILE,
+    STATE_DIM,
+    TACTILE_MODES,
+    tactile_dim,
+)
+
+
+@EnvConfig.register_subclass("kaleido_box")
+@dataclass
+class KaleidoBoxEnvConfig(EnvConfig):
+    """The Kaleido stand-in humanoid with an e-skin and box tasks (TACT paper)."""
+
+    task: str | None = "KaleidoBoxReorient-v0"  # gym task: KaleidoBoxReorient-v0, KaleidoBoxLift-v0, KaleidoBoxCarry-v0
+    fps: int = 10  # policy rate [Hz] (one env step = 0.1 s of 500 Hz control)
+    episode_length: int = 300  # max env steps per episode
+    tactile_mode: str = "touch_proximity"  # touch_proximity (326 values) or touch (163)
+    image_height: int = IMAGE_SHAPE[0]  # head camera height [px]
+    image_width: int = IMAGE_SHAPE[1]  # head camera width [px]
+    box_position: float | None = None  # lateral box position p [m]; None samples U(-0.2, 0.2) per episode
+    size_scale: float = 1.0  # box size scale, 0.92..1.08
+    box_width: float | None = None  # lift box width [m]; None samples 0.21/0.27/0.44
+    texture: str = "sponge"  # box texture: sponge, checker_yellow, checker_red
+    admittance: bool = True  # tactile admittance in the controller
+    calibration: str | None = None  # operator calibration JSON (None: HRC defaults)
+    render_width: int = 320  # video frame width [px]
+    render_height: int = 240  # video frame height [px]
+    features: dict[str, PolicyFeature] = field(default_factory=dict)
+    features_map: dict[str, str] = field(
+        default_factory=lambda: {
+            ACTION: ACTION,
+            ENV_STATE_KEY: OBS_STATE,
+            f"{ENV_PIXELS_KEY}/{ENV_CAMERA}": OBS_IMAGE_HEAD,
+            ENV_TACTILE_KEY: OBS_TACTILE,
+        }
+    )
+
+    def __post_init__(self):
+        name = (self.task or "").split("/", 1)[-1]
+        if name not in GYM_TASKS:
+            raise TactError(f"unknown kaleido_box task {self.task!r}; valid: {', '.join(GYM_TASKS)}")
+        if self.tactile_mode not in TACTILE_MODES:
+            raise TactError(f"unknown tactile_mode {self.tactile_mode!r}; valid: {', '.join(TACTILE_MODES)}")
+        self.task = name
+        self.features[ACTION] = PolicyFeature(type=FeatureType.ACTION, shape=(ACTION_DIM,))
+        self.features[ENV_STATE_KEY] = PolicyFeature(type=FeatureType.STATE, shape=(STATE_DIM,))
+        self.features[f"{ENV_PIXELS_KEY}/{ENV_CAMERA}"] = PolicyFeature(
+            type=FeatureType.VISUAL, shape=(self.image_height, self.image_width, 3)
+        )
+        self.features[ENV_TACTILE_KEY] = PolicyFeature(
+            type=FeatureType.STATE, shape=(tactile_dim(self.tactile_mode),)
+        )
+        register_envs()
+
+    @property
+    def package_name(self) -> str:
+        return NAMESPACE
+
+    @property
+    def gym_id(self) -> str:
+        return f"{NAMESPACE}/{self.task}"
+
+    @property
+    def gym_kwargs(self) -> dict:
+        return {
+            "tactile_mode": self.tactile_mode,
+            "image_size": (self.image_height, self.image_width),
+            "render_size": (self.render_height, self.render_width),
+            "box_position": self.box_position,
+            "size_scale": self.size_scale,
+            "box_width": self.box_width,
+            "texture": self.texture,
+            "admittance": self.admittance,
+            "calibration": self.calibration,
+            "max_episode_steps": self.episode_length,
+        }

@@ -1,0 +1,186 @@
+"""Scripted operators: reproducible virtual teleoperators that produce *human* tracker poses.
+
+A scripted operator plans the robot's elbow/wrist motion in the robot's waist (pelvis) frame from what a human
+operator sees (the true box pose), then turns the plan into the human arm poses that would produce it through the
+env's own retargeting (``Retargeter.inverse_map``: the same calibration and mirroring a real operator goes
+through; the env then applies the 0.16 s lag). The recorded action is therefore exactly what the paper records:
+the human's elbow and wrist poses relative to the human waist.
+
+Human-like variation comes from the operator's ``np.random.Generator``: per-episode timing jitter and path
+offsets, and tracker noise on every sample.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import mujoco
+import numpy as np
+
+from lerobot_tact.controllers.retargeting import ArmTarget, ArmTargets
+from lerobot_tact.errors import TactError
+
+TRACKER_NOISE = 0.002
+"""Standard deviation of the tracker position noise [m] (VIVE trackers: about 2 mm)."""
+
+SIDE_NAMES = {"l": "left", "r": "right"}
+
+
+def _smooth(u: float) -> float:
+    u = min(max(u, 0.0), 1.0)
+    return u * u * (3.0 - 2.0 * u)
+
+
+def elbow_position(shoulder: np.ndarray, wrist: np.ndarray, upper: float, fore: float, side: str) -> np.ndarray:
+    """Elbow on the two-sphere circle between shoulder and wrist, dropped down and out (a natural arm pose)."""
+    d = wrist - shoulder
+    dist = float(np.clip(np.linalg.norm(d), 1e-6, upper + fore - 1e-4))
+    u = d / np.linalg.norm(d)
+    a = (upper**2 - fore**2 + dist**2) / (2 * dist)
+    r = np.sqrt(max(upper**2 - a**2, 0.0))
+    hint = np.array([-0.2, 0.6 if side == "l" else -0.6, -1.0])
+    perp = hint - (hint @ u) * u
+    perp /= np.linalg.norm(perp)
+    return shoulder + a * u + r * perp
+
+
+@dataclasses.dataclass(frozen=True)
+class ReorientPlan:
+    """Per-episode plan parameters of the reorientation operator (times [s], offsets [m])."""
+
+    t_approach: float
+    t_contact: float
+    t_push: float
+    t_withdraw: float
+    hand_gap: float
+    height_below_top: float
+    push_depth: float
+    offset: np.ndarray
+
+
+class ReorientOperator:
+    """Virtual operator for ``KaleidoBoxReorient``: reach the box's near face, push its top edge over, withdraw.
+
+    Phases: approach (arms up in front of the box), contact (hands on the near face just below the top edge),
+    tilt (push forward and slightly up along the tipping arc until the box is past its tipping angle; the box
+    pivots on its far bottom edge and stays on the table), withdraw (arms back to rest while the box settles on
+    its back).
+
+    Args:
+        env: the (unwrapped) ``KaleidoBoxEnv`` whose controller's retargeter and robot arm models are used.
+        rng: source of the human variation.
+    """
+
+    HAND_LENGTH = 0.11
+    """Wrist site to finger tips [m]."""
+
+    def __init__(self, env, rng: np.random.Generator):
+        self.env = env
+        self.rng = rng
+        self.plan: ReorientPlan | None = None
+
+    def reset(self) -> None:
+        """Draw this episode's human variation."""
+        rng = self.rng
+        jit = lambda: float(rng.uniform(0.85, 1.15))  # noqa: E731
+        t_approach = 2.0 * jit()
+        t_contact = t_approach + 1.0 * jit()
+        t_push = t_contact + 2.5 * jit()
+        self.plan = ReorientPlan(
+            t_approach=t_approach,
+            t_contact=t_contact,
+            t_push=t_push,
+            t_withdraw=t_push + 2.0 * jit(),
+            hand_gap=float(rng.uniform(0.06, 0.09)),
+            height_below_top=float(rng.uniform(0.03, 0.06)),
+            push_depth=float(rng.uniform(0.16, 0.20)),
+            offset=rng.normal(0.0, 0.01, size=3),
+        )
+        self._pushed = False
+
+    def _box_in_pelvis(self):
+        env = self.env
+        d = env.data
+        pel = d.body("pelvis")
+        R = pel.xmat.reshape(3, 3)
+        box = d.body("box")
+        half = env.model.geom_size[env.model.geom("box").id]
+        centre = R.T @ (box.xpos - pel.xpos)
+        tilt = np.degrees(np.arccos(np.clip(box.xmat.reshape(3, 3)[2, 2], -1, 1)))
+        return centre, half, tilt
+
+    def robot_targets(self, t: float) -> ArmTargets:
+        """The planned robot elbow/wrist targets at time ``t`` [s] since the episode start (pelvis frame)."""
+        if self.plan is None:
+            raise TactError("call reset() before asking the operator for targets")
+        pl = self.plan
+        ctrl = self.env.controller
+        centre, half, tilt = self._box_in_pelvis()
+        near_x = centre[0] - half[0]
+        top_z = centre[2] + half[2]
+        rest = ctrl.retargeter.map(ctrl.rest_action)
+        if tilt > 30.0:
+            self._pushed = True
+        sides = {}
+        for s in ("l", "r"):
+            side = SIDE_NAMES[s]
+            arm = ctrl.robot_arms[side]
+            sh = np.asarray(arm.shoulder)
+            ysign = 1.0 if s == "l" else -1.0
+            y = centre[1] + ysign * pl.hand_gap
+            pre = np.array([near_x - self.HAND_LENGTH - 0.08, y, top_z - pl.height_below_top]) + pl.offset
+            touch = pre + np.array([0.08 + 0.005, 0.0, 0.0])
+            pushed = touch + np.array([pl.push_depth, 0.0, 0.04])
+            rest_w = rest.side(side).wrist
+            if t < pl.t_approach:
+                w = rest_w + _smooth(t / pl.t_approach) * (pre - rest_w)
+            elif t < pl.t_contact:
+                w = pre + _smooth((t - pl.t_approach) / (pl.t_contact - pl.t_approach)) * (touch - pre)
+            elif t < pl.t_push and not self._pushed:
+                w = touch + _smooth((t - pl.t_contact) / (pl.t_push - pl.t_contact)) * (pushed - touch)
+            else:
+                if not hasattr(self, "_withdraw_from") or self._withdraw_from is None:
+                    self._withdraw_from = {"t": t}
+                t0 = self._withdraw_from["t"]
+                start = self._withdraw_from.setdefault(s, self._last_wrist.get(s, touch))
+                w = start + _smooth((t - t0) / (pl.t_withdraw - pl.t_push)) * (rest_w - start)
+            self._last_wrist[s] = w
+            elbow = elbow_position(sh, w, arm.upper_arm_length, arm.forearm_length, s)
+            sides[side] = ArmTarget(elbow=elbow, wrist=w, wrist_rot=np.eye(3), gripper_opening=np.array(1.0))
+        return ArmTargets(**sides)
+
+    def act(self, t: float) -> np.ndarray:
+        """The human action (26,) at time ``t``: the plan through the inverse retargeting, plus tracker noise."""
+        if t == 0.0 or not hasattr(self, "_last_wrist"):
+            self._last_wrist = {}
+            self._withdraw_from = None
+        targets = self.robot_targets(t)
+        action = self.env.controller.retargeter.inverse_map(targets)
+        noise = np.zeros_like(action)
+        pos = np.r_[0:6, 12:18]
+        noise[pos] = self.rng.normal(0.0, TRACKER_NOISE, size=pos.size)
+        return (action + noise).astype(np.float32)
+
+
+def box_pose(env) -> tuple[np.ndarray, np.ndarray]:
+    """World position and rotation matrix of the box (what a human operator sees)."""
+    b = env.data.body("box")
+    return b.xpos.copy(), b.xmat.reshape(3, 3).copy()
+
+
+def run_episode(env, operator, seed: int, options: dict | None = None, max_steps: int | None = None):
+    """Run one scripted episode; returns (frames list of (obs, action), final info)."""
+    obs, info = env.reset(seed=seed, options=options)
+    operator.reset()
+    frames = []
+    steps = max_steps or 300
+    for k in range(steps):
+        action = operator.act(k * 0.1)
+        frames.append((obs, action))
+        obs, _, term, trunc, info = env.step(action)
+        if term or trunc:
+            break
+    return frames, info
+
+
+del mujoco
