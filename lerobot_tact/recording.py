@@ -1,0 +1,202 @@
+"""Record scripted teleoperation into a LeRobotDataset (v3), with LeRobot's own create / add_frame / save_episode.
+
+Interruption-safe by construction: each episode is buffered in memory and written with ``save_episode`` only when
+it is complete and kept, so Ctrl-C or a crash loses at most the episode in flight; ``finalize`` runs in a
+``finally``. Re-running the same command resumes the dataset (``LeRobotDataset.resume``) and fills each box
+position up to the requested count, using the per-episode metadata file to know what is there.
+
+Stored with the dataset (``meta/``): ``skin_layout.json`` (cell positions, normals, patch ids, neighbours: the
+graph TACT-GCN reads) and ``tact_episodes.jsonl`` (per saved episode: index, box position/size/texture, operator
+seed, steps, success).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import pathlib
+import time
+
+import numpy as np
+
+from lerobot_tact.errors import TactError
+from lerobot_tact.features import (
+    ACTION,
+    ACTION_DIM,
+    ACTION_NAMES,
+    ENV_CAMERA,
+    ENV_PIXELS_KEY,
+    ENV_STATE_KEY,
+    ENV_TACTILE_KEY,
+    OBS_IMAGE_HEAD,
+    OBS_STATE,
+    OBS_TACTILE,
+    STATE_DIM,
+    STATE_NAMES,
+    tactile_dim,
+    tactile_names,
+)
+
+FPS = 10
+EPISODES_META = "tact_episodes.jsonl"
+SKIN_LAYOUT_FILE = "skin_layout.json"
+
+
+def dataset_features(tactile_mode: str = "touch_proximity", image_shape=(96, 128, 3), video: bool = True) -> dict:
+    """LeRobotDataset features of a recording, with ``names`` so each column is self-describing."""
+    return {
+        OBS_STATE: {"dtype": "float32", "shape": (STATE_DIM,), "names": list(STATE_NAMES)},
+        OBS_TACTILE: {"dtype": "float32", "shape": (tactile_dim(tactile_mode),),
+                      "names": list(tactile_names(tactile_mode))},
+        OBS_IMAGE_HEAD: {"dtype": "video" if video else "image", "shape": tuple(image_shape),
+                         "names": ["height", "width", "channels"]},
+        ACTION: {"dtype": "float32", "shape": (ACTION_DIM,), "names": list(ACTION_NAMES)},
+    }
+
+
+@dataclasses.dataclass
+class RecordSummary:
+    """What a recording run did."""
+
+    kept: int = 0
+    rejected: int = 0
+    attempts: int = 0
+    seconds: float = 0.0
+    per_position: dict = dataclasses.field(default_factory=dict)
+
+    @property
+    def success_rate(self) -> float:
+        """Operator success rate over this run's attempts."""
+        return self.kept / self.attempts if self.attempts else 0.0
+
+
+def _read_meta(root: pathlib.Path) -> list[dict]:
+    path = root / "meta" / EPISODES_META
+    if not path.exists():
+        return []
+    return [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
+
+
+def frame_from_obs(obs: dict, action: np.ndarray, task: str) -> dict:
+    """A LeRobotDataset frame from an env observation and the action taken."""
+    return {
+        OBS_STATE: np.asarray(obs[ENV_STATE_KEY], dtype=np.float32),
+        OBS_TACTILE: np.asarray(obs[ENV_TACTILE_KEY], dtype=np.float32),
+        OBS_IMAGE_HEAD: obs[ENV_PIXELS_KEY][ENV_CAMERA],
+        ACTION: np.asarray(action, dtype=np.float32),
+        "task": task,
+    }
+
+
+def record(task: str, positions: list[float], episodes_per_position: int, repo_id: str, root: str | None,
+           keep_failures: bool = False, seed: int = 0, max_steps: int = 150, video: bool = True,
+           tactile_mode: str = "touch_proximity", env_kwargs: dict | None = None, progress: bool = True,
+           max_attempts_factor: int = 3) -> RecordSummary:
+    """Record scripted demonstrations (see the module docstring).
+
+    Args:
+        task: gym task (``KaleidoBoxReorient-v0``).
+        positions: box positions p [m].
+        episodes_per_position: demonstrations to keep per position.
+        repo_id: dataset repo id (e.g. ``local/kaleido_box_reorient``).
+        root: dataset folder (default: LeRobot's ``$HF_LEROBOT_HOME/<repo_id>``).
+        keep_failures: also keep failed demonstrations.
+        seed: base seed; episode k at a position uses operator seed ``seed + 1000 * position_index + k``.
+        max_steps: episode length cap [env steps].
+        video: store the head camera as video (else as PNG images).
+        tactile_mode: ``touch_proximity`` or ``touch``.
+        env_kwargs: extra env constructor arguments.
+        progress: show a tqdm bar.
+        max_attempts_factor: give up on a position after this many attempts per requested episode.
+
+    Returns:
+        The run summary.
+    """
+    import gymnasium as gym
+    from lerobot.datasets.lerobot_dataset import LeRobotDataset
+    from lerobot.utils.constants import HF_LEROBOT_HOME
+    from tqdm import tqdm
+
+    import lerobot_tact  # noqa: F401  (gym ids)
+    from lerobot_tact.envs.registration import GYM_TASKS, gym_id
+    from lerobot_tact.teleop.scripted import ReorientOperator
+
+    name = task.split("/", 1)[-1]
+    if GYM_TASKS.get(name, (None,))[0] != "reorient":
+        raise TactError(f"scripted recording supports KaleidoBoxReorient-v0 only for now, got {task!r}")
+    if episodes_per_position < 1:
+        raise TactError(f"episodes_per_position must be >= 1, got {episodes_per_position}")
+    root_path = pathlib.Path(root) if root else HF_LEROBOT_HOME / repo_id
+    env = gym.make(gym_id(task), tactile_mode=tactile_mode, max_episode_steps=max_steps, **(env_kwargs or {}))
+    base = env.unwrapped
+    features = dataset_features(tactile_mode, obs_shape(base), video)
+    if (root_path / "meta" / "info.json").exists():
+        ds = LeRobotDataset.resume(repo_id, root=root_path)
+    else:
+        if root_path.exists() and any(root_path.iterdir()):
+            raise TactError(f"{root_path} exists but is not a LeRobotDataset; choose another --root")
+        if root_path.exists():
+            root_path.rmdir()
+        ds = LeRobotDataset.create(repo_id, FPS, features, root=root_path, robot_type="kaleido_standin",
+                                   use_videos=video)
+    meta_path = root_path / "meta" / EPISODES_META
+    (root_path / "meta" / SKIN_LAYOUT_FILE).write_text(json.dumps(base.layout.to_dict()))
+    done = _read_meta(root_path)
+    # Trust only episodes that made it into the dataset (a crash between save and metadata write loses one).
+    done = [e for e in done if e["episode_index"] < ds.meta.total_episodes]
+    summary = RecordSummary()
+    t0 = time.time()
+    todo = sum(max(0, episodes_per_position - sum(1 for e in done if np.isclose(e["box_position"], p)))
+               for p in positions)
+    bar = tqdm(total=todo, desc="record", disable=not progress)
+    try:
+        for pi, p in enumerate(positions):
+            have = [e for e in done if np.isclose(e["box_position"], p)]
+            tried = {e["operator_seed"] for e in have} | {e["operator_seed"] for e in done if e.get("rejected")}
+            k = 0
+            stats = summary.per_position.setdefault(f"{p:+.2f}", {"kept": 0, "rejected": 0})
+            while len(have) < episodes_per_position and k < max_attempts_factor * episodes_per_position:
+                op_seed = seed + 1000 * pi + k
+                k += 1
+                if op_seed in tried:
+                    continue
+                operator = ReorientOperator(base, np.random.default_rng(op_seed))
+                obs, info = env.reset(seed=op_seed, options={"box_position": float(p)})
+                operator.reset()
+                frames = []
+                for step in range(max_steps):
+                    action = operator.act(step * 0.1)
+                    frames.append(frame_from_obs(obs, action, base.task_description))
+                    obs, _, term, trunc, info = env.step(action)
+                    if term or trunc:
+                        break
+                summary.attempts += 1
+                ok = bool(info.get("is_success"))
+                if ok or keep_failures:
+                    for fr in frames:
+                        ds.add_frame(fr)
+                    ds.save_episode()
+                    entry = {"episode_index": ds.meta.total_episodes - 1, "box_position": float(p),
+                             **{k2: v for k2, v in base.episode_options.items() if k2 != "box_position"},
+                             "operator_seed": op_seed, "steps": len(frames), "success": ok,
+                             "failure_reason": info.get("failure_reason", "")}
+                    with meta_path.open("a") as f:
+                        f.write(json.dumps(entry) + "\n")
+                    have.append(entry)
+                    summary.kept += 1
+                    stats["kept"] += 1
+                    bar.update(1)
+                else:
+                    summary.rejected += 1
+                    stats["rejected"] += 1
+    finally:
+        ds.finalize()
+        bar.close()
+        env.close()
+        summary.seconds = time.time() - t0
+    return summary
+
+
+def obs_shape(env) -> tuple[int, int, int]:
+    """Head camera (H, W, 3) of an env."""
+    return (*env.image_size, 3)
