@@ -1,0 +1,120 @@
+"""The Gymnasium env: API conformance, determinism, rewards, bad input, LeRobot features, a scripted success."""
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import lerobot_tact  # noqa: F401  (registers the gym ids)
+from lerobot_tact.envs.kaleido_box_config import KaleidoBoxEnvConfig
+from lerobot_tact.envs.kaleido_box_env import KaleidoBoxEnv
+from lerobot_tact.errors import TactError
+
+
+@pytest.fixture(scope="module")
+def env():
+    e = gym.make("lerobot_tact/KaleidoBoxReorient-v0", max_episode_steps=20)
+    yield e
+    e.close()
+
+
+def test_check_env_passes():
+    from gymnasium.utils.env_checker import check_env
+
+    e = KaleidoBoxEnv()
+    check_env(e, skip_render_check=True)
+    e.close()
+
+
+def test_spaces_contain_observations_and_rewards_sum(env):
+    obs, info = env.reset(seed=3, options={"box_position": 0.05})
+    assert env.observation_space.contains(obs)
+    assert info["episode_options"]["box_position"] == pytest.approx(0.05)
+    a = env.unwrapped.rest_action
+    for _ in range(3):
+        obs, reward, term, trunc, info = env.step(a)
+        assert env.observation_space.contains(obs)
+        terms = {k: v for k, v in info.items() if k.startswith("reward_")}
+        assert terms and reward == pytest.approx(sum(terms.values()))
+
+
+def test_reset_is_deterministic():
+    e1, e2 = KaleidoBoxEnv(), KaleidoBoxEnv()
+    o1, _ = e1.reset(seed=11)
+    o2, _ = e2.reset(seed=11)
+    rng = np.random.default_rng(0)
+    for _ in range(5):
+        a = e1.rest_action + rng.normal(0, 0.01, 26).astype(np.float32)
+        o1, *_ = e1.step(a)
+        o2, *_ = e2.step(a)
+    for k in ("agent_pos", "tactile"):
+        np.testing.assert_array_equal(o1[k], o2[k])
+    np.testing.assert_array_equal(o1["pixels"]["head"], o2["pixels"]["head"])
+    assert e1.episode_options["box_position"] == e2.episode_options["box_position"]
+    o3, _ = e1.reset(seed=12)
+    assert e1.episode_options["box_position"] != e2.episode_options["box_position"]
+
+
+def test_bad_actions_raise_clear_errors(env):
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match=r"shape \(25,\)"):
+        env.step(np.zeros(25, np.float32))
+    bad = env.unwrapped.rest_action.copy()
+    bad[4] = np.nan
+    with pytest.raises(ValueError, match="NaN or inf at indices \\[4\\]"):
+        env.step(bad)
+    big = env.unwrapped.rest_action.copy()
+    big[0] = 50.0
+    _, _, _, _, info = env.step(big)
+    assert info["action_clipped"] == 1
+
+
+def test_unknown_task_option_texture_list_valid_ones():
+    with pytest.raises(TactError, match="reorient, lift, carry"):
+        KaleidoBoxEnv(task="juggle")
+    with pytest.raises(TactError, match="sponge, checker_yellow, checker_red"):
+        KaleidoBoxEnv(texture="plaid")
+    e = KaleidoBoxEnv()
+    with pytest.raises(TactError, match="box_position"):
+        e.reset(seed=0, options={"box_pos": 0.1})
+
+
+def test_lerobot_features_match_env_spaces():
+    cfg = KaleidoBoxEnvConfig()
+    e = gym.make(cfg.gym_id, **cfg.gym_kwargs)
+    space = e.observation_space
+    assert cfg.features["agent_pos"].shape == space["agent_pos"].shape
+    assert cfg.features["tactile"].shape == space["tactile"].shape
+    assert cfg.features["pixels/head"].shape == space["pixels"]["head"].shape
+    assert cfg.features["action"].shape == e.action_space.shape
+    assert set(cfg.features) <= set(cfg.features_map)
+    touch = KaleidoBoxEnvConfig(tactile_mode="touch")
+    assert touch.features["tactile"].shape == (163,)
+    with pytest.raises(TactError, match="KaleidoBoxReorient-v0"):
+        KaleidoBoxEnvConfig(task="Nope-v0")
+
+
+def test_holding_still_keeps_robot_up_and_box_untouched():
+    e = gym.make("lerobot_tact/KaleidoBoxReorient-v0", max_episode_steps=30)
+    e.reset(seed=5, options={"box_position": 0.1})
+    u = e.unwrapped
+    box0 = u.data.body("box").xpos.copy()
+    pelvis0 = u.data.body("pelvis").xpos.copy()
+    for _ in range(30):
+        obs, _, term, trunc, info = e.step(u.rest_action)
+        assert not term
+    assert not info["is_success"] and not info["fall"]
+    np.testing.assert_allclose(u.data.body("box").xpos, box0, atol=2e-3)
+    assert np.linalg.norm(u.data.body("pelvis").xpos[:2] - pelvis0[:2]) < 0.03
+    assert np.all(obs["tactile"][:163] == 0)
+
+
+@pytest.mark.slow
+def test_scripted_operator_succeeds_at_training_positions():
+    from lerobot_tact.teleop.scripted import ReorientOperator, run_episode
+
+    e = KaleidoBoxEnv()
+    wins = 0
+    for i, p in enumerate((-0.1, 0.0, 0.1)):
+        _, info = run_episode(e, ReorientOperator(e, np.random.default_rng(i)), i, {"box_position": p}, 120)
+        wins += info["is_success"]
+    assert wins == 3
