@@ -1,0 +1,61 @@
+"""Recording to a LeRobotDataset: round trip, features, skin layout, resume without duplicates."""
+
+import json
+
+import numpy as np
+import pytest
+
+from lerobot_tact.features import ACTION_NAMES, OBS_TACTILE, STATE_NAMES
+from lerobot_tact.recording import EPISODES_META, SKIN_LAYOUT_FILE, record
+
+
+@pytest.fixture(scope="module")
+def recorded(tmp_path_factory):
+    root = tmp_path_factory.mktemp("ds") / "demo"
+    s = record("KaleidoBoxReorient-v0", [0.0], 2, "local/test_rec", str(root), keep_failures=True, max_steps=12,
+               video=False, progress=False)
+    return root, s
+
+
+def test_dataset_reads_back_with_features_and_layout(recorded):
+    from lerobot.datasets.lerobot_dataset import LeRobotDataset
+
+    root, s = recorded
+    assert s.kept == 2
+    ds = LeRobotDataset("local/test_rec", root=root)
+    assert ds.meta.total_episodes == 2 and ds.fps == 10
+    assert ds.meta.features["action"]["names"] == list(ACTION_NAMES)
+    assert ds.meta.features["observation.state"]["names"] == list(STATE_NAMES)
+    assert ds[0][OBS_TACTILE].shape == (326,)
+    layout = json.loads((root / "meta" / SKIN_LAYOUT_FILE).read_text())
+    assert layout["n_cells"] == 163 and len(layout["neighbors"]) == 163
+    meta = [json.loads(line) for line in (root / "meta" / EPISODES_META).read_text().splitlines()]
+    assert [m["episode_index"] for m in meta] == [0, 1]
+    assert meta[0]["operator_seed"] != meta[1]["operator_seed"]
+
+
+def test_recorded_actions_replay_identically(recorded):
+    """The recorded actions and tactile values are exactly what the env saw: replaying reproduces them."""
+    import gymnasium as gym
+    from lerobot.datasets.lerobot_dataset import LeRobotDataset
+
+    root, _ = recorded
+    ds = LeRobotDataset("local/test_rec", root=root)
+    meta = json.loads((root / "meta" / EPISODES_META).read_text().splitlines()[0])
+    frames = [ds[i] for i in range(meta["steps"])]  # episode 0 comes first
+    assert len(frames) == meta["steps"] > 0 and all(int(f["episode_index"]) == 0 for f in frames)
+    env = gym.make("lerobot_tact/KaleidoBoxReorient-v0", max_episode_steps=12)
+    obs, _ = env.reset(seed=meta["operator_seed"], options={"box_position": meta["box_position"]})
+    for fr in frames:
+        np.testing.assert_allclose(obs["tactile"], fr[OBS_TACTILE].numpy(), atol=1e-6)
+        obs, *_ = env.step(fr["action"].numpy())
+
+
+def test_resume_fills_up_without_duplicates(recorded):
+    root, _ = recorded
+    s = record("KaleidoBoxReorient-v0", [0.0], 3, "local/test_rec", str(root), keep_failures=True, max_steps=12,
+               video=False, progress=False)
+    assert s.kept == 1
+    meta = [json.loads(line) for line in (root / "meta" / EPISODES_META).read_text().splitlines()]
+    assert [m["episode_index"] for m in meta] == [0, 1, 2]
+    assert len({m["operator_seed"] for m in meta}) == 3
