@@ -1,0 +1,98 @@
+"""DCM feedback on the ZMP (BWC ``CentroidalManager``; paper eq. 2; Englsberger et al., T-RO 2015).
+
+The LIPM ``c'' = omega^2 (c - z)`` splits into a stable and an unstable mode; the unstable one is the DCM
+``xi = c + c' / omega`` with ``xi' = omega (xi - z)``. Feeding back the DCM error,
+
+    z_ctrl = z_plan + k_zv z_ref' + k_xi (xi_meas - xi_plan),
+
+makes the error obey ``e' = omega (1 - k_xi) e``: it decays at the rate ``omega (k_xi - 1)`` iff ``k_xi > 1``.
+The ``k_zv z_ref'`` term (BWC ``zmpVelGain``) is a feed-forward that compensates the ZMP tracking delay.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from lerobot_tact.errors import TactError
+
+__all__ = ["DcmFeedback", "DcmFeedbackParams", "com_acc_from_zmp"]
+
+
+@dataclass(frozen=True)
+class DcmFeedbackParams:
+    """Gains of the DCM feedback (BWC defaults).
+
+    Attributes:
+        k_xi: DCM error gain [-]; must be > 1 for the DCM error to decay (rate ``omega (k_xi - 1)``).
+        zmp_ff_gain: Gain of the reference ZMP velocity feed-forward [s].
+    """
+
+    k_xi: float = 2.0  # [-]
+    zmp_ff_gain: float = 0.02  # [s]
+
+    def __post_init__(self) -> None:
+        if not (isinstance(self.k_xi, int | float) and math.isfinite(self.k_xi) and self.k_xi > 1.0):
+            raise TactError(
+                f"k_xi={self.k_xi!r} is not allowed: it must be a finite number > 1 (the DCM error then "
+                "decays at omega * (k_xi - 1); k_xi <= 1 leaves it constant or growing)"
+            )
+        if not (
+            isinstance(self.zmp_ff_gain, int | float)
+            and math.isfinite(self.zmp_ff_gain)
+            and self.zmp_ff_gain >= 0
+        ):
+            raise TactError(
+                f"zmp_ff_gain={self.zmp_ff_gain!r} [s] is not allowed: it must be a finite number >= 0"
+            )
+
+
+class DcmFeedback:
+    """Computes the feedback-adjusted ("control") ZMP from the planned ZMP and the DCM error.
+
+    Args:
+        params: DCM feedback gains.
+    """
+
+    def __init__(self, params: DcmFeedbackParams) -> None:
+        if not isinstance(params, DcmFeedbackParams):
+            raise TactError(f"params={params!r} is not allowed: expected a DcmFeedbackParams")
+        self.params = params
+
+    def control_zmp(
+        self,
+        zmp_plan: np.ndarray,
+        zmp_ref_vel: np.ndarray,
+        xi_meas: np.ndarray,
+        xi_plan: np.ndarray,
+    ) -> np.ndarray:
+        """``z_ctrl = z_plan + zmp_ff_gain * z_ref' + k_xi * (xi_meas - xi_plan)``.
+
+        Args:
+            zmp_plan: Planned ZMP (2,) [m].
+            zmp_ref_vel: Reference ZMP velocity (2,) [m/s].
+            xi_meas: Measured DCM (2,) [m].
+            xi_plan: Planned DCM (2,) [m].
+
+        Returns:
+            The control ZMP (2,) [m].
+        """
+        p = self.params
+        return (
+            np.asarray(zmp_plan, dtype=float)
+            + p.zmp_ff_gain * np.asarray(zmp_ref_vel, dtype=float)
+            + p.k_xi * (np.asarray(xi_meas, dtype=float) - np.asarray(xi_plan, dtype=float))
+        )
+
+
+def com_acc_from_zmp(com_pos: np.ndarray, zmp: np.ndarray, omega: float) -> np.ndarray:
+    """CoM acceleration of the LIPM with a given ZMP: ``c'' = omega^2 (c - z)`` [m/s^2].
+
+    Args:
+        com_pos: CoM position (2,) [m].
+        zmp: ZMP (2,) [m] (e.g. the control ZMP of :meth:`DcmFeedback.control_zmp`).
+        omega: LIPM natural frequency [1/s].
+    """
+    return (omega * omega) * (np.asarray(com_pos, dtype=float) - np.asarray(zmp, dtype=float))

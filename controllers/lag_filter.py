@@ -1,0 +1,162 @@
+r"""First-order lag on IK targets (paper §III-B: time constant about 0.16 s).
+
+Exact discretisation of :math:`\tau \dot x = x_{target} - x` for a target held over the step:
+
+.. math::  x_{k+1} = x_k + \alpha (x_{target} - x_k), \quad \alpha = 1 - e^{-dt / \tau}
+
+so a step reaches :math:`1 - e^{-1} \approx 63.2\,\%` at :math:`t = \tau` whatever ``dt`` is, and two steps of
+``dt`` equal one step of ``2 dt``. ``tau = 0`` disables the lag (``x = x_target``).
+
+Rotations (``RotationLag``) follow the same law on the geodesic: :math:`R \leftarrow R \exp(\alpha \log(R^T
+R_{target}))` (slerp by ``alpha``), so the angle to a fixed target decays exactly as :math:`e^{-t/\tau}` about
+a fixed axis and the result is always a rotation. Filtering rot6d and re-orthonormalising was rejected: its
+angle response depends on the step size and it degenerates for a 180 degree step.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from lerobot_tact.errors import TactError
+
+from .rotations import slerp
+
+DEFAULT_TAU = 0.16
+"""Time constant of the retargeting lag [s] (paper §III-B)."""
+
+
+def _check_tau(tau: float) -> float:
+    t = float(tau)
+    if not np.isfinite(t) or t < 0.0:
+        raise TactError(f"tau = {tau!r} [s]; valid: a finite number >= 0 (0 disables the lag)")
+    return t
+
+
+def lag_alpha(tau: float, dt: float) -> float:
+    """Blend factor of one exact first-order step.
+
+    Args:
+        tau: time constant [s], >= 0.
+        dt: step [s], >= 0.
+
+    Returns:
+        ``1 - exp(-dt / tau)`` (1 when ``tau == 0``).
+    """
+    tau = _check_tau(tau)
+    d = float(dt)
+    if not np.isfinite(d) or d < 0.0:
+        raise TactError(f"dt = {dt!r} [s]; valid: a finite number >= 0")
+    if tau == 0.0:
+        return 1.0
+    return float(-np.expm1(-d / tau))
+
+
+class FirstOrderLag:
+    """First-order lag on arrays of any shape (positions, gripper commands, ...).
+
+    Args:
+        tau: time constant [s], >= 0 (0 passes the target through).
+    """
+
+    def __init__(self, tau: float = DEFAULT_TAU) -> None:
+        self.tau = _check_tau(tau)
+        self._x: np.ndarray | None = None
+
+    @property
+    def value(self) -> np.ndarray | None:
+        """Current filter output (a copy), or None before the first ``reset``/``update``."""
+        return None if self._x is None else self._x.copy()
+
+    def reset(self, x: ArrayLike | None = None) -> None:
+        """Set the state to ``x``; with None, the next ``update`` starts at its target (no transient)."""
+        if x is None:
+            self._x = None
+            return
+        x = np.array(x, dtype=float)
+        if not np.all(np.isfinite(x)):
+            raise TactError("FirstOrderLag.reset: x contains NaN or inf; valid: finite values")
+        self._x = x
+
+    def update(self, x_target: ArrayLike, dt: float) -> np.ndarray:
+        """Advance the filter by ``dt`` towards ``x_target`` (held constant over the step).
+
+        Args:
+            x_target: target with the state's shape.
+            dt: step [s], >= 0.
+
+        Returns:
+            The new output (a copy).
+        """
+        target = np.asarray(x_target, dtype=float)
+        if not np.all(np.isfinite(target)):
+            raise TactError("FirstOrderLag.update: x_target contains NaN or inf; valid: finite values")
+        alpha = lag_alpha(self.tau, dt)
+        if self._x is None:
+            self._x = target.copy()
+        elif self._x.shape != target.shape:
+            raise TactError(
+                f"FirstOrderLag.update: x_target has shape {target.shape}, the state {self._x.shape}; "
+                "valid: the state's shape (reset to change it)"
+            )
+        else:
+            self._x = self._x + alpha * (target - self._x)
+        return self._x.copy()
+
+
+class RotationLag:
+    """First-order lag on rotation matrices along the geodesic (slerp by ``alpha`` each step).
+
+    Args:
+        tau: time constant [s], >= 0 (0 passes the target through).
+    """
+
+    def __init__(self, tau: float = DEFAULT_TAU) -> None:
+        self.tau = _check_tau(tau)
+        self._R: np.ndarray | None = None
+
+    @property
+    def value(self) -> np.ndarray | None:
+        """Current rotation(s) (a copy), or None before the first ``reset``/``update``."""
+        return None if self._R is None else self._R.copy()
+
+    def reset(self, R: ArrayLike | None = None) -> None:
+        """Set the state to rotations ``R`` (..., 3, 3); with None, ``update`` starts at its target."""
+        if R is None:
+            self._R = None
+            return
+        self._R = _check_rot(R, "reset: R")
+
+    def update(self, R_target: ArrayLike, dt: float) -> np.ndarray:
+        """Advance by ``dt`` towards ``R_target`` (..., 3, 3).
+
+        Args:
+            R_target: target rotations with the state's shape.
+            dt: step [s], >= 0.
+
+        Returns:
+            The new rotations (a copy).
+        """
+        target = _check_rot(R_target, "update: R_target")
+        alpha = lag_alpha(self.tau, dt)
+        if self._R is None:
+            self._R = target
+        elif self._R.shape != target.shape:
+            raise TactError(
+                f"RotationLag.update: R_target has shape {target.shape}, the state {self._R.shape}; "
+                "valid: the state's shape (reset to change it)"
+            )
+        elif alpha == 1.0:
+            self._R = target
+        else:
+            self._R = slerp(self._R, target, alpha)
+        return self._R.copy()
+
+
+def _check_rot(R: ArrayLike, what: str) -> np.ndarray:
+    R = np.array(R, dtype=float)
+    if R.ndim < 2 or R.shape[-2:] != (3, 3) or not np.all(np.isfinite(R)):
+        raise TactError(
+            f"RotationLag.{what} has shape {R.shape} or non-finite values; valid: finite (..., 3, 3)"
+        )
+    return R

@@ -1,0 +1,165 @@
+"""End to end through LeRobot's own trainer: a tiny on-disk dataset, `lerobot-train --policy.type=tact`."""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from lerobot_tact.policies.tact.skin_graph import SkinLayout
+
+from lerobot_tact import features as ft
+
+IMAGE_HW = (32, 40)
+LEROBOT_TRAIN = shutil.which("lerobot-train", path=str(Path(sys.executable).parent)) or shutil.which(
+    "lerobot-train"
+)
+
+
+def _make_dataset(root: Path) -> None:
+    from lerobot.datasets.lerobot_dataset import LeRobotDataset
+
+    features = {
+        ft.OBS_STATE: {"dtype": "float32", "shape": (ft.STATE_DIM,), "names": list(ft.STATE_NAMES)},
+        ft.OBS_TACTILE: {
+            "dtype": "float32",
+            "shape": (ft.tactile_dim("touch_proximity"),),
+            "names": list(ft.tactile_names("touch_proximity")),
+        },
+        ft.OBS_IMAGE_HEAD: {
+            "dtype": "image",
+            "shape": (*IMAGE_HW, 3),
+            "names": ["height", "width", "channels"],
+        },
+        ft.ACTION: {"dtype": "float32", "shape": (ft.ACTION_DIM,), "names": list(ft.ACTION_NAMES)},
+    }
+    ds = LeRobotDataset.create("local/tact_tiny", fps=10, features=features, root=root, use_videos=False)
+    rng = np.random.default_rng(0)
+    for _ in range(2):
+        for _ in range(8):
+            touch = (rng.random(ft.N_CELLS) > 0.9).astype(np.float32)  # most cells never touched
+            touch[80:] = 0.0
+            ds.add_frame(
+                {
+                    ft.OBS_STATE: rng.standard_normal(ft.STATE_DIM).astype(np.float32),
+                    ft.OBS_TACTILE: np.concatenate([touch, np.zeros(ft.N_CELLS, np.float32)]),
+                    ft.OBS_IMAGE_HEAD: rng.integers(0, 255, (*IMAGE_HW, 3), dtype=np.uint8),
+                    ft.ACTION: rng.standard_normal(ft.ACTION_DIM).astype(np.float32),
+                    "task": "tilt the box",
+                }
+            )
+        ds.save_episode()
+    ds.finalize()
+    n = ft.N_CELLS
+    SkinLayout(
+        n_cells=n,
+        neighbors=[[(i - 1) % n, (i + 1) % n] for i in range(n)],
+        positions=[[0.0, 0.0, 0.01 * i] for i in range(n)],
+        normals=[[1.0, 0.0, 0.0]] * n,
+        patch_ids=[i * 11 // n for i in range(n)],
+        patch_names=[f"patch_{k}" for k in range(11)],
+    ).save(root)
+
+
+def _run(args: list[str], cwd: Path) -> subprocess.CompletedProcess:
+    env = {
+        **os.environ,
+        "HF_HUB_OFFLINE": "1",
+        "WANDB_MODE": "disabled",
+        "HF_LEROBOT_HOME": str(cwd / "home"),
+    }
+    # Independent of how the package registers itself: load the policy package explicitly.
+    cmd = [LEROBOT_TRAIN, "--discover_packages_path=lerobot_tact.policies.tact", *args]
+    proc = subprocess.run(cmd, cwd=cwd, env=env, capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, f"{' '.join(cmd)}\n{proc.stdout[-3000:]}\n{proc.stderr[-6000:]}"
+    return proc
+
+
+@pytest.fixture(scope="module")
+def dataset_root(tmp_path_factory):
+    root = tmp_path_factory.mktemp("tact_ds") / "dataset"
+    _make_dataset(root)
+    return root
+
+
+COMMON = [
+    "--dataset.repo_id=local/tact_tiny",
+    "--policy.type=tact",
+    "--policy.size=tiny",
+    "--policy.chunk_size=4",
+    "--policy.device=cpu",
+    "--policy.push_to_hub=false",
+    "--policy.pretrained_backbone_weights=null",
+    "--batch_size=2",
+    "--num_workers=0",
+    "--log_freq=1",
+    "--wandb.enable=false",
+]
+
+pytestmark = pytest.mark.skipif(LEROBOT_TRAIN is None, reason="lerobot-train not installed")
+
+
+def test_lerobot_train_without_vision_ignores_the_camera(dataset_root, tmp_path):
+    out = tmp_path / "out"
+    _run(
+        [*COMMON, f"--dataset.root={dataset_root}", "--policy.variant=tact_wo_vision", "--steps=1"]
+        + ["--save_freq=1", f"--output_dir={out}"],
+        tmp_path,
+    )
+    model_dir = out / "checkpoints" / "000001" / "pretrained_model"
+    cfg = json.loads((model_dir / "config.json").read_text())
+    assert cfg["use_vision"] is False
+    from safetensors import safe_open
+
+    with safe_open(model_dir / "model.safetensors", "pt") as f:
+        assert not any(k.startswith("model.backbone") for k in f.keys())  # noqa: SIM118
+
+
+def test_lerobot_train_and_resume(dataset_root, tmp_path):
+    root, out = dataset_root, tmp_path / "out"
+    _run(
+        [
+            *COMMON,
+            f"--dataset.root={root}",
+            "--policy.variant=tact_gcn1",
+            "--steps=2",
+            "--save_freq=2",
+            f"--output_dir={out}",
+        ],
+        tmp_path,
+    )
+    model_dir = out / "checkpoints" / "000002" / "pretrained_model"
+    cfg = json.loads((model_dir / "config.json").read_text())
+    assert cfg["type"] == "tact" and cfg["variant"] == "tact_gcn1" and cfg["tactile_gcn_dims"] == [16]
+    assert cfg["skin_adjacency"] is not None and len(cfg["skin_adjacency"]) == ft.N_CELLS  # from the dataset
+    assert cfg["dim_model"] == 32 and cfg["chunk_size"] == 4
+    assert set(cfg["input_features"]) == {ft.OBS_STATE, ft.OBS_TACTILE, ft.OBS_IMAGE_HEAD}
+
+    _run(
+        [f"--config_path={model_dir / 'train_config.json'}", "--resume=true", "--steps=3", "--save_freq=1"],
+        tmp_path,
+    )
+    assert (out / "checkpoints" / "000003" / "pretrained_model" / "model.safetensors").exists()
+
+    # The checkpoint loads back into a working policy with its processors (as lerobot-eval does).
+    from lerobot.policies.factory import make_pre_post_processors
+    from lerobot_tact.policies.tact.modeling_tact import TACTPolicy
+
+    policy = TACTPolicy.from_pretrained(out / "checkpoints" / "000003" / "pretrained_model")
+    pre, post = make_pre_post_processors(policy.config, pretrained_path=str(model_dir))
+    import torch
+
+    obs = {
+        ft.OBS_STATE: torch.zeros(ft.STATE_DIM),
+        ft.OBS_TACTILE: torch.ones(2 * ft.N_CELLS),  # every cell touched, most never were in the data
+        ft.OBS_IMAGE_HEAD: torch.rand(3, *IMAGE_HW),
+    }
+    batch = pre(obs)
+    assert torch.isfinite(batch[ft.OBS_TACTILE]).all() and batch[ft.OBS_TACTILE].abs().max() < 100
+    action = post(policy.select_action(batch))
+    assert action.shape == (1, ft.ACTION_DIM) and torch.isfinite(action).all()
