@@ -1,10 +1,10 @@
 """Whole-body IK cost per control tick: mink ``WholeBodyIK`` vs ``FastWholeBodyIK`` (same QP), side by side.
 
-Both IKs track the same target sequence on the robot-only model (stand keyframe, base held at the keyframe, the
-left wrist target moving on a circle and the CoM target swaying, so the QP and its active set change every
-tick). They are timed in interleaved rounds (the order alternates between rounds); each round gives the median
-and the mean tick time, and the median over rounds is reported, so machine noise hits both alike. The commands
-of the two are compared as a sanity check.
+Both IKs track the same target sequence on the robot-only model (stand keyframe, base held at the keyframe,
+the left wrist target moving on a circle and the CoM target swaying, so the QP and its active set change
+every tick). They are timed in interleaved rounds (the order alternates between rounds); each round gives
+the median and the mean tick time, and the median over rounds is reported, so machine noise hits both
+alike. The commands of the two are compared as a sanity check.
 
     python benchmarks/bench_ik.py                 # 5 rounds of 500 ticks
     python benchmarks/bench_ik.py --rounds 9 --ticks 2000
@@ -103,10 +103,9 @@ def main() -> None:
     for ik in iks.values():  # warm-up (imports, caches, BLAS)
         run(ik, base, targets[:50])
 
-    mean: dict[str, list[float]] = {name: [] for name in iks}  # per round: mean tick
-    median: dict[str, list[float]] = {
-        name: [] for name in iks
-    }  # per round: median tick (robust to preemption)
+    # Per round: the mean tick, and the median tick (robust to preemption on a busy machine).
+    mean: dict[str, list[float]] = {name: [] for name in iks}
+    median: dict[str, list[float]] = {name: [] for name in iks}
     max_diff = 0.0
     for r in range(args.rounds):
         cmds = {}
@@ -118,10 +117,12 @@ def main() -> None:
         max_diff = max(max_diff, float(np.abs(cmds["mink"] - cmds["fast"]).max()))
 
     print(
-        f"whole-body IK, {args.ticks} ticks x {args.rounds} interleaved rounds, nv={model.nv}, dt={DT * 1e3:g} ms"
+        f"whole-body IK, {args.ticks} ticks x {args.rounds} interleaved rounds, "
+        f"nv={model.nv}, dt={DT * 1e3:g} ms"
     )
     print(
-        f"  {'':18s} {'median tick':>12s} {'mean tick':>10s}   [us; median over rounds]   rounds' median ticks"
+        f"  {'':18s} {'median tick':>12s} {'mean tick':>10s}   [us, median over rounds]"
+        "   rounds' median ticks"
     )
     for name, label in (("mink", "mink WholeBodyIK"), ("fast", "FastWholeBodyIK")):
         spread = ", ".join(f"{t:.0f}" for t in median[name])

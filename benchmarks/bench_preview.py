@@ -7,7 +7,8 @@ recurrence loop for comparison), then per call of the per-tick pieces: the previ
 ``f @ window`` dot product with N = 1000, the reference row), ``PreviewController.update``,
 ``FootstepPlanner.zmp_reference`` (a slice of the cached grid) and its rebuild after a queue change, and
 ``WalkingController.update`` standing and walking (a 2 m walk_to, so swings, phase changes and popped steps
-are all in the average; its worst tick too, which includes the reference rebuilds). Repeats are
+are all in the average; its worst tick too, which includes the reference rebuilds; and with the lazily built
+diagnostics read every tick). Repeats are
 interleaved and the median of the rounds is reported in microseconds of this process's CPU time (robust to
 other load on the machine), as a ratio to the dot-product row, and as a share of the whole-body controller's
 ~200 us budget per 2 ms tick.
@@ -31,6 +32,7 @@ from lerobot_tact.controllers.footstep_planner import FootstepParams, FootstepPl
 from lerobot_tact.controllers.preview_control import (  # noqa: E402
     PreviewController,
     PreviewControlParams,
+    _closed_loop_markov,
     preview_gains,
 )
 from lerobot_tact.controllers.walking_controller import WalkingController, WalkingControllerParams  # noqa: E402
@@ -50,6 +52,15 @@ def gains_cold() -> float:
     preview_gains.cache_clear()
     t0 = time.process_time()
     preview_gains(PreviewControlParams(com_height=H, dt=DT))
+    return (time.process_time() - t0) * 1e6
+
+
+def gains_doubling() -> float:
+    """The 1000 preview gains alone (closed-loop Markov parameters by doubling), no DARE."""
+    g = preview_gains(PreviewControlParams(com_height=H, dt=DT))
+    t0 = time.process_time()
+    ac = g.A - np.outer(g.B, g.K)
+    _closed_loop_markov(ac, g.B, g.f.size) @ g.C
     return (time.process_time() - t0) * 1e6
 
 
@@ -101,7 +112,7 @@ def main() -> None:
 
     worst = [0.0]
 
-    def walk_round() -> float:
+    def walk_round(read_diagnostics: bool = False) -> float:
         wc = WalkingController(WalkingControllerParams(mass=MASS), H, FEET, DT)
         wc.walk_to(2.0, 0.0, 0.0, t_now=0.0)
         c, v = np.array([0.0, 0.0, H]), np.zeros(3)
@@ -111,6 +122,8 @@ def main() -> None:
         for k in range(n_walk):
             t0 = clock()
             out = wc.update(k * DT, c, v, STAND, DT)
+            if read_diagnostics:
+                out.diagnostics  # noqa: B018
             ticks[k] = clock() - t0
             c = out.com
         worst[0] = float(np.sort(ticks)[-5] * 1e6)  # 5th worst: robust to a scheduler hiccup
@@ -118,7 +131,8 @@ def main() -> None:
 
     rows = {
         "preview gains, cold (DARE + 1000 gains by doubling) [us]": lambda: gains_cold(),
-        "preview gains by the per-sample loop, for comparison [us]": lambda: gains_loop(),
+        "preview gains: the 1000 gains alone by doubling [us]": lambda: gains_doubling(),
+        "preview gains: the 1000 gains alone by a per-sample loop [us]": lambda: gains_loop(),
         "preview sum f @ window (N=1000), the reference row": lambda: per_call(lambda: f @ window, n),
         "PreviewController.update": lambda: per_call(lambda: pc.update(window), n),
         "FootstepPlanner.zmp_reference slice (n=1001)": lambda: per_call(
@@ -128,6 +142,7 @@ def main() -> None:
         "WalkingController.update, standing": lambda: per_call(stand_tick, n),
         "WalkingController.update, walking (2 m walk_to average)": walk_round,
         "WalkingController.update, walking: 5th worst of 8000 ticks": lambda: worst[0],
+        "WalkingController.update + reading .diagnostics, walking": lambda: walk_round(True),
     }
     results: dict[str, list[float]] = {name: [] for name in rows}
     for _ in range(args.repeats):
@@ -137,7 +152,8 @@ def main() -> None:
     ref = med["preview sum f @ window (N=1000), the reference row"]
     print(
         f"python {platform.python_version()}, numpy {np.__version__}, {platform.machine()}, "
-        f"median of {args.repeats} interleaved rounds"
+        f"OPENBLAS_NUM_THREADS={os.environ.get('OPENBLAS_NUM_THREADS')}, "
+        f"median of {args.repeats} interleaved rounds, CPU time of this process"
     )
     print(f"{'row':64s} {'us':>9s} {'x dot':>7s} {'budget':>7s}")
     for name, us in med.items():

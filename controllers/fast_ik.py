@@ -1,14 +1,14 @@
-r"""Whole-body IK of :mod:`~lerobot_tact.controllers.whole_body_ik` without mink's per-task Python overhead.
+r"""Whole-body IK of :mod:`~lerobot_tact.controllers.whole_body_ik` without mink's per-task overhead.
 
-:class:`FastWholeBodyIK` solves, every tick, *the same quadratic program* that ``mink.solve_ik`` builds for the
-task set of :class:`~lerobot_tact.controllers.whole_body_ik.WholeBodyIK` (a ``ComTask``, two sole ``FrameTask``
-s, a pelvis orientation ``FrameTask``, elbow and wrist ``RelativeFrameTask`` s w.r.t. the pelvis, a
-``PostureTask`` and a ``ConfigurationLimit``), with the same solver, daqp. Only the assembly differs: mink goes
-through per-task Python objects (frame-id look-ups, ``SE3`` objects, a Jacobian allocation per task, a
-``vstack``, qpsolvers' problem conversion), which costs ~0.4-0.6 ms per tick, more than the ~0.2 ms budget of a
-whole 500 Hz control tick. Here the QP is assembled from MuJoCo calls into preallocated arrays, with one
-``mj_kinematics`` + ``mj_comPos`` per tick and one batched matrix product for all frame tasks, and handed to
-``daqp.solve`` directly.
+:class:`FastWholeBodyIK` solves, every tick, *the same quadratic program* that ``mink.solve_ik`` builds for
+the task set of :class:`~lerobot_tact.controllers.whole_body_ik.WholeBodyIK` (a ``ComTask``, two sole
+``FrameTask`` s, a pelvis orientation ``FrameTask``, elbow and wrist ``RelativeFrameTask`` s w.r.t. the
+pelvis, a ``PostureTask`` and a ``ConfigurationLimit``), with the same solver, daqp. Only the assembly
+differs: mink goes through per-task Python objects (frame-id look-ups, ``SE3`` objects, a Jacobian allocation
+per task, a ``vstack``, qpsolvers' problem conversion), which costs ~0.4-0.6 ms per tick, more than the
+~0.2 ms budget of a whole 500 Hz control tick. Here the QP is assembled from MuJoCo calls into preallocated
+arrays, with one ``mj_kinematics`` + ``mj_comPos`` per tick and one batched matrix product for all frame
+tasks, and handed to ``daqp.solve`` directly.
 
 The QP (mink 1.3: ``solve_ik.py``, ``tasks/task.py``, ``limits/configuration_limit.py``) over the tangent
 displacement :math:`\Delta q \in \mathbb{R}^{n_v}` (free-base dofs included) is
@@ -21,27 +21,29 @@ displacement :math:`\Delta q \in \mathbb{R}^{n_v}` (free-base dofs included) is
     \ \text{on the limited dofs,}
 
 where the weight :math:`w_i` is the task's cost vector itself (mink's ``Task._weighted_residual``: weighted
-Jacobian ``cost[:, None] * J``, weighted error ``cost * (-gain * e)``; ``dt`` is not in the objective), the
-gains :math:`\alpha_i` are 1 (mink's default), :math:`\mu_i = \text{lm\_damping}_i \|w_i \odot \alpha_i e_i\|^2`
-are the per-task Levenberg-Marquardt terms, :math:`\lambda` is ``IKParams.damping`` and :math:`\gamma = 0.95`
-the ``ConfigurationLimit`` gain (per-dof bounds, given to daqp as simple bounds). The velocity is
-:math:`v = \Delta q / dt`; its free-base part is zeroed (the base is re-seeded from the simulation every tick)
-before it is integrated with ``mj_integratePos``.
+Jacobian ``cost[:, None] * J``, weighted error ``cost * (-gain * e)``; no square root, and ``dt`` is not in
+the objective), the gains :math:`\alpha_i` are 1 (mink's default),
+:math:`\mu_i = \text{lm\_damping}_i \|w_i \odot \alpha_i e_i\|^2` are the per-task Levenberg-Marquardt terms,
+:math:`\lambda` is ``IKParams.damping`` and :math:`\gamma = 0.95` the ``ConfigurationLimit`` gain (per-dof
+bounds, given to daqp as simple bounds). The velocity is :math:`v = \Delta q / dt`; its free-base part is
+zeroed (the base is re-seeded from the simulation every tick) before it is integrated with
+``mj_integratePos``.
 
-Task errors and Jacobians, as mink defines them (``J_b`` is the body Jacobian: MuJoCo's world-aligned
-``[jacp; jacr]`` rotated into the frame, :math:`J_b = \mathrm{diag}(R^T, R^T) J_w`, as
+Task errors and Jacobians, as mink defines them (:math:`J_b = \mathrm{diag}(R^T, R^T) J_w` is the body
+Jacobian: MuJoCo's world-aligned ``[jacp; jacr]`` rotated into the frame, as
 ``mink.Configuration.get_frame_jacobian``):
 
 * CoM: :math:`e = c_{subtree(1)} - c^*`, :math:`J` = ``mj_jacSubtreeCom`` of body 1.
 * Frame task (soles, pelvis): :math:`e = \log(T_{0b}^{-1} T_{0t})`,
   :math:`J = -\mathrm{jlog}(T_{0t}^{-1} T_{0b}) \, J_b`.
-* Relative frame task (elbows, wrists, root r = pelvis): :math:`e = \log(T_{rt}^{-1} T_{rf})`,
+* Relative frame task (elbows, wrists; root r = pelvis): :math:`e = \log(T_{rt}^{-1} T_{rf})`,
   :math:`J = \mathrm{jlog}(T_{rt}^{-1} T_{rf}) \, (J_{b,f} - \mathrm{Ad}(T_{rf}^{-1}) J_{b,r})`. Since
-  :math:`\mathrm{Ad}(T_{fr}) \mathrm{diag}(R_r^T, R_r^T) = \mathrm{diag}(R_f^T, R_f^T) [[I, [p_r - p_f]_\times],
-  [0, I]]`, the bracket is :math:`\mathrm{diag}(R_f^T, R_f^T) (J_{w,f} - J_{w,r}(p_f))`, with
-  :math:`J_{w,r}(p_f)` the Jacobian of the pelvis at the point :math:`p_f`. The pelvis moves only through its
-  free joint, which carries every robot frame rigidly, so :math:`J_{w,r}(p_f)` is exactly the free-joint
-  columns of :math:`J_{w,f}`: the bracket is :math:`J_{b,f}` with its free-joint columns zeroed.
+  :math:`\mathrm{Ad}(T_{fr}) \mathrm{diag}(R_r^T, R_r^T)
+  = \mathrm{diag}(R_f^T, R_f^T) [[I, [p_r - p_f]_\times], [0, I]]`, the bracket is
+  :math:`\mathrm{diag}(R_f^T, R_f^T) (J_{w,f} - J_{w,r}(p_f))`, with :math:`J_{w,r}(p_f)` the Jacobian of
+  the pelvis at the point :math:`p_f`. The pelvis moves only through its free joint, which carries every
+  robot frame rigidly, so :math:`J_{w,r}(p_f)` is exactly the free-joint columns of :math:`J_{w,f}`: the
+  bracket is :math:`J_{b,f}` with its free-joint columns zeroed.
 * Posture: :math:`e = q \ominus q^*` with the free-joint dofs zeroed and :math:`J = I` with the free-joint
   columns zeroed, so its Hessian is the diagonal :math:`w^2` and it is added to the diagonal directly.
 
@@ -59,8 +61,9 @@ from ctypes import c_int
 import daqp
 import mujoco
 import numpy as np
-
 from lerobot_tact.controllers.whole_body_ik import SIDES, IKParams, IKTargets
+from mink import SE3, SO3
+
 from lerobot_tact.errors import TactError
 
 __all__ = ["FastWholeBodyIK"]
@@ -69,24 +72,28 @@ try:  # the native Lie-group kernels mink itself uses (same import rule as mink/
     if os.environ.get("MINK_DISABLE_NATIVE", ""):
         raise ImportError
     from mink.lie import _lie_ops_c as _lie
-except ImportError:  # pragma: no cover - mink without its C extension: its pure-Python SE3
+except ImportError:  # mink without its C extension: its pure-Python SE3, as mink then does
     _lie = None
 
-if _lie is None:  # pragma: no cover
-    from mink import SE3, SO3
 
-    def _pose(xmat: np.ndarray, xpos: np.ndarray) -> np.ndarray:
-        return SE3.from_rotation_and_translation(SO3.from_matrix(xmat.reshape(3, 3)), xpos).wxyz_xyz
+def _pose_py(xmat: np.ndarray, xpos: np.ndarray) -> np.ndarray:
+    return SE3.from_rotation_and_translation(SO3.from_matrix(xmat.reshape(3, 3)), xpos).wxyz_xyz
 
-    def _inverse_multiply(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-        return (SE3(wxyz_xyz=a).inverse() @ SE3(wxyz_xyz=b)).wxyz_xyz
 
-    def _rminus(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-        return SE3(wxyz_xyz=a).rminus(SE3(wxyz_xyz=b))
+def _inverse_multiply_py(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    return (SE3(wxyz_xyz=a).inverse() @ SE3(wxyz_xyz=b)).wxyz_xyz
 
-    def _jlog(t: np.ndarray) -> np.ndarray:
-        return SE3(wxyz_xyz=t).jlog()
 
+def _rminus_py(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    return SE3(wxyz_xyz=a).rminus(SE3(wxyz_xyz=b))
+
+
+def _jlog_py(t: np.ndarray) -> np.ndarray:
+    return SE3(wxyz_xyz=t).jlog()
+
+
+if _lie is None:
+    _pose, _inverse_multiply, _rminus, _jlog = _pose_py, _inverse_multiply_py, _rminus_py, _jlog_py
 else:
     _pose = _lie.xmat_xpos_to_wxyz_xyz  # (xmat (9,), xpos (3,)) -> wxyz_xyz (7,)
     _inverse_multiply = _lie.se3_inverse_multiply  # (a, b) -> a^-1 b
@@ -95,19 +102,23 @@ else:
 
 _INF = 1e30  # daqp's infinity: a +-1e30 simple bound is no bound (free-base dofs, unlimited joints)
 
-# Frame slots of the batched frame tasks: 3 frame tasks, then 4 relative frame tasks (root: the pelvis).
-_FRAME_TASKS = ("l_foot", "r_foot", "pelvis")
+# Slots of the batched frame tasks: the sole frame tasks, the relative frame tasks (root: the pelvis), then
+# the pelvis frame task, so that the site frames and the relative tasks are contiguous.
+_SOLE_TASKS = ("l_foot", "r_foot")
 _RELATIVE_TASKS = ("l_elbow", "r_elbow", "l_wrist", "r_wrist")
-_SLOTS = _FRAME_TASKS + _RELATIVE_TASKS
+_SLOTS = (*_SOLE_TASKS, *_RELATIVE_TASKS, "pelvis")
+_PELVIS_SLOT = len(_SLOTS) - 1
 
 
-# --------------------------------------------------------------------------------------------------------------
+# ------------------------------------------------------------------------------------------------------------
 # One function per task type: its error and Jacobian, exactly as the mink task defines them.
-# --------------------------------------------------------------------------------------------------------------
+# ------------------------------------------------------------------------------------------------------------
 
 
-def com_task(model: mujoco.MjModel, data: mujoco.MjData, target: np.ndarray, jac_out: np.ndarray) -> np.ndarray:
-    """``mink.ComTask``: returns the error ``subtree_com[1] - target`` (3,), writes its Jacobian into ``jac_out``."""
+def com_task(
+    model: mujoco.MjModel, data: mujoco.MjData, target: np.ndarray, jac_out: np.ndarray
+) -> np.ndarray:
+    """``mink.ComTask``: returns the error ``subtree_com[1] - target`` (3,), its Jacobian into ``jac_out``."""
     mujoco.mj_jacSubtreeCom(model, data, jac_out, 1)
     return data.subtree_com[1] - target
 
@@ -128,22 +139,25 @@ def frame_task(target: np.ndarray, frame: np.ndarray, error_out: np.ndarray, fac
 def relative_frame_task(
     target: np.ndarray, frame: np.ndarray, root: np.ndarray, error_out: np.ndarray, factor_out: np.ndarray
 ) -> None:
-    """``mink.RelativeFrameTask``: error ``log(T_rt^-1 T_rf)`` (6,) and Jacobian ``factor @ (J_b,f - Ad(T_fr) J_b,r)``.
+    """``mink.RelativeFrameTask``: error ``log(T_rt^-1 T_rf)`` (6,), Jacobian ``F (J_bf - Ad(T_fr) J_br)``.
 
     Args:
         target: (7,) target pose ``T_rt`` in the root frame (wxyz_xyz).
         frame: (7,) current frame pose ``T_0f`` in the world.
         root: (7,) current root pose ``T_0r`` in the world.
         error_out: (6,) receives the error.
-        factor_out: (6, 6) receives ``jlog(T_rt^-1 T_rf)``.
+        factor_out: (6, 6) receives ``F = jlog(T_rt^-1 T_rf)``. (With the pelvis as the root, the bracket is
+            the frame's body Jacobian with its free-joint columns zeroed: see the module docstring.)
     """
     t_rf = _inverse_multiply(root, frame)
     error_out[:] = _rminus(t_rf, target)
     factor_out[:] = _jlog(_inverse_multiply(target, t_rf))
 
 
-def posture_task(model: mujoco.MjModel, q: np.ndarray, target: np.ndarray, free_dofs: np.ndarray) -> np.ndarray:
-    """``mink.PostureTask``: error ``q - q*`` (nv,), free-joint dofs zeroed; its Jacobian is I, same columns zeroed."""
+def posture_task(
+    model: mujoco.MjModel, q: np.ndarray, target: np.ndarray, free_dofs: slice | np.ndarray
+) -> np.ndarray:
+    """``mink.PostureTask``: error ``q - q*`` (nv,), free-joint dofs zeroed (Jacobian: I, likewise)."""
     error = np.empty(model.nv)
     mujoco.mj_differentiatePos(model, error, 1.0, target, q)
     error[free_dofs] = 0.0
@@ -158,7 +172,11 @@ def _index(ids: list[int]) -> slice | np.ndarray:
 
 
 class FastWholeBodyIK:
-    """Drop-in replacement of :class:`~lerobot_tact.controllers.whole_body_ik.WholeBodyIK`: the same QP (module doc).
+    """Drop-in replacement of :class:`~lerobot_tact.controllers.whole_body_ik.WholeBodyIK`: the same QP.
+
+    See the module docstring for the QP. ``data`` (the IK model's ``MjData``) holds the integrated
+    configuration after :meth:`solve`; its kinematics are refreshed lazily (next :meth:`solve`,
+    :meth:`residuals`).
 
     Args:
         model: robot-only model, robot as body 1 named ``pelvis`` with the free joint, with sites
@@ -181,7 +199,9 @@ class FastWholeBodyIK:
     ):
         self.params = p = IKParams() if params is None else params
         if model.body(1).name != "pelvis":
-            raise TactError(f"the IK model's body 1 must be the robot base 'pelvis', got {model.body(1).name!r}")
+            raise TactError(
+                f"the IK model's body 1 must be the robot base 'pelvis', got {model.body(1).name!r}"
+            )
         q_init = np.asarray(q_init, dtype=float)
         if q_init.shape != (model.nq,):
             raise TactError(f"q_init has shape {q_init.shape}, expected ({model.nq},)")
@@ -189,9 +209,15 @@ class FastWholeBodyIK:
             raise TactError("q_init must be finite")
         if p.solver != "daqp":
             raise TactError(f"FastWholeBodyIK solves with daqp only, got IKParams.solver={p.solver!r}")
-        if (model.njnt == 0 or model.jnt_type[0] != mujoco.mjtJoint.mjJNT_FREE or model.jnt_bodyid[0] != 1
-                or model.body_dofnum[1] != 6):
-            raise TactError("the IK model's pelvis must have the free joint (qpos[:7], the base) and no other joint")
+        if (
+            model.njnt == 0
+            or model.jnt_type[0] != mujoco.mjtJoint.mjJNT_FREE
+            or model.jnt_bodyid[0] != 1
+            or model.body_dofnum[1] != 6
+        ):
+            raise TactError(
+                "the IK model's pelvis must have the free joint (qpos[:7], the base) and no other joint"
+            )
         self.model = model
         self.data = mujoco.MjData(model)
         nv = model.nv
@@ -205,60 +231,88 @@ class FastWholeBodyIK:
             return i
 
         self._pelvis = 1
-        site_of = {f"{s}_{k}": site_id(f"{s}_{name}") for s in SIDES
-                   for k, name in (("foot", "sole"), ("elbow", "elbow"), ("wrist", "wrist"))}
-        self._site_slots = [i for i, t in enumerate(_SLOTS) if t != "pelvis"]
-        self._site_ids = np.array([site_of[t] for t in _SLOTS if t != "pelvis"], dtype=int)
-        self._pelvis_slot = _SLOTS.index("pelvis")
-        self._slot_site = [(i, site_of[t]) for i, t in enumerate(_SLOTS) if t != "pelvis"]
-        self._foot_slots = [(i, site_of[t]) for i, t in enumerate(_SLOTS) if t in ("l_foot", "r_foot")]
-        self._rel_slots = [(i, site_of[t]) for i, t in enumerate(_SLOTS) if t in _RELATIVE_TASKS]
+        site_of = {
+            f"{s}_{k}": site_id(f"{s}_{name}")
+            for s in SIDES
+            for k, name in (("foot", "sole"), ("elbow", "elbow"), ("wrist", "wrist"))
+        }
+        self._slot = {t: i for i, t in enumerate(_SLOTS)}
+        self._site_ids = np.array([site_of[t] for t in _SLOTS[:_PELVIS_SLOT]], dtype=int)
         n_frame = len(_SLOTS)
-        rel = slice(len(_FRAME_TASKS), n_frame)
 
         # Preallocated per-tick buffers.
-        self._jw = np.zeros((n_frame, 6, nv))  # world-aligned [jacp; jacr] (relative tasks: w.r.t. the pelvis)
-        self._jw_rel = self._jw[rel]
+        # World-aligned [jacp; jacr] of every frame (for the relative tasks: relative to the pelvis).
+        self._jw = np.zeros((n_frame, 6, nv))
+        self._jw_rel = self._jw[self._slot[_RELATIVE_TASKS[0]] : self._slot[_RELATIVE_TASKS[-1]] + 1]
         self._xmat = np.zeros((n_frame, 9))  # frame rotations R_wf
         self._rt = self._xmat.reshape(n_frame, 3, 3).transpose(0, 2, 1)  # R_wf^T (a view)
         self._err = np.zeros((n_frame, 6))
         self._factor = np.zeros((n_frame, 6, 6))
         self._factor_body = np.zeros((n_frame, 6, 6))
         self._jac_com = np.zeros((3, nv))
+        self._targets = np.tile([1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0], (n_frame, 1))  # mink's wxyz_xyz layout
+        self._com_target = np.zeros(3)
+        self._has_targets = False
+        # Per-frame views into those buffers and into MjData (its arrays never move), fetched once.
+        d, jw = self.data, self._jw
+        self._site_jac_args = [(jw[i, :3], jw[i, 3:], site_of[t]) for i, t in enumerate(_SLOTS[:-1])]
+        self._pelvis_jac = (jw[-1, :3], jw[-1, 3:])
+        self._pelvis_pose = (d.xmat[self._pelvis], d.xpos[self._pelvis])
+
+        def task_args(t: str) -> tuple:
+            i = self._slot[t]
+            return (
+                self._targets[i],
+                (d.site_xmat[site_of[t]], d.site_xpos[site_of[t]]),
+                self._err[i],
+                self._factor[i],
+            )
+
+        tv = {t: self._targets[i] for t, i in self._slot.items()}
+        self._target_views = {
+            s: (
+                tv[f"{s}_foot"][:4],
+                tv[f"{s}_foot"][4:],
+                tv[f"{s}_elbow"][4:],
+                tv[f"{s}_wrist"][:4],
+                tv[f"{s}_wrist"][4:],
+            )
+            for s in SIDES
+        }
+        self._sole_task_args = [task_args(t) for t in _SOLE_TASKS]
+        self._relative_task_args = [task_args(t) for t in _RELATIVE_TASKS]
+        self._pelvis_task_args = (self._targets[-1], self._err[-1], self._factor[-1])
         # Stacked weighted residual: rows 0:3 CoM, then 6 rows per frame slot (zero-cost rows stay zero).
         n_rows = 3 + 6 * n_frame
         self._W = np.zeros((n_rows, nv))
         self._W_frames = self._W[3:].reshape(n_frame, 6, nv)
         self._e = np.zeros(n_rows)
         self._e_frames = self._e[3:].reshape(n_frame, 6)
-        lin, ang = slice(0, 3), slice(3, 6)
-        cost = np.zeros((n_frame, 6))
-        lm = np.zeros((n_frame, 6))
-        for i, t in enumerate(_SLOTS):
-            part = t.split("_")[-1]
-            if part == "foot":
-                cost[i, lin], cost[i, ang], lm[i] = p.foot_position_cost, p.foot_orientation_cost, self.FOOT_LM_DAMPING
-            elif part == "pelvis":
-                cost[i, ang] = p.pelvis_orientation_cost  # position_cost=0 in WholeBodyIK
-            elif part == "elbow":
-                cost[i, lin], lm[i] = p.elbow_cost, self.ARM_LM_DAMPING  # orientation_cost=0
-            else:
-                cost[i, lin], cost[i, ang], lm[i] = p.wrist_position_cost, p.wrist_orientation_cost, self.ARM_LM_DAMPING
+        # (position cost, orientation cost, lm_damping) of each slot, as WholeBodyIK builds its mink tasks.
+        foot = (p.foot_position_cost, p.foot_orientation_cost, self.FOOT_LM_DAMPING)
+        wrist = (p.wrist_position_cost, p.wrist_orientation_cost, self.ARM_LM_DAMPING)
+        spec = {
+            "l_foot": foot,
+            "r_foot": foot,
+            "pelvis": (0.0, p.pelvis_orientation_cost, 0.0),
+            "l_elbow": (p.elbow_cost, 0.0, self.ARM_LM_DAMPING),
+            "r_elbow": (p.elbow_cost, 0.0, self.ARM_LM_DAMPING),
+            "l_wrist": wrist,
+            "r_wrist": wrist,
+        }
+        cost = np.array([[spec[t][0]] * 3 + [spec[t][1]] * 3 for t in _SLOTS])
         self._cost_col = cost[:, :, None].copy()
         self._neg_cost = -cost
-        self._lm_rows = np.r_[np.zeros(3), lm.ravel()]  # per-row lm_damping (CoM, pelvis: 0)
-
-        # Targets, preallocated in mink's wxyz_xyz layout.
-        identity = np.array([1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0])
-        self._com_target = np.zeros(3)
-        self._targets = np.tile(identity, (n_frame, 1))
-        self._slot = {t: i for i, t in enumerate(_SLOTS)}
-        self._has_targets = False
+        self._lm_rows = np.r_[np.zeros(3), np.repeat([spec[t][2] for t in _SLOTS], 6)]  # per-row lm_damping
 
         # Posture task: free-joint dofs are skipped (mink.utils.get_freejoint_dims).
-        free = [d for j in range(model.njnt) if model.jnt_type[j] == mujoco.mjtJoint.mjJNT_FREE
-                for d in range(model.jnt_dofadr[j], model.jnt_dofadr[j] + 6)]
-        self._free_dofs = np.array(free, dtype=int)
+        free = [
+            d
+            for j in range(model.njnt)
+            if model.jnt_type[j] == mujoco.mjtJoint.mjJNT_FREE
+            for d in range(model.jnt_dofadr[j], model.jnt_dofadr[j] + 6)
+        ]
+        self._free_dofs = _index(free)
         mask = np.ones(nv)
         mask[self._free_dofs] = 0.0
         self._posture_w2 = p.posture_cost * p.posture_cost
@@ -272,7 +326,9 @@ class FastWholeBodyIK:
             if jt == mujoco.mjtJoint.mjJNT_FREE or not model.jnt_limited[j]:
                 continue
             if jt == mujoco.mjtJoint.mjJNT_BALL:
-                raise TactError(f"limited ball joint {model.joint(j).name!r}: not supported by FastWholeBodyIK")
+                raise TactError(
+                    f"limited ball joint {model.joint(j).name!r}: not supported by FastWholeBodyIK"
+                )
             dof.append(int(model.jnt_dofadr[j]))
             qadr.append(int(model.jnt_qposadr[j]))
             lo.append(model.jnt_range[j, 0])
@@ -291,17 +347,20 @@ class FastWholeBodyIK:
             jid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, j)
             if jid < 0:
                 raise TactError(f"the IK model has no gripper joint {j!r}")
-            self._gripper[s] = (int(model.jnt_qposadr[jid]), float(model.jnt_range[jid, 0]),
-                                float(model.jnt_range[jid, 1] - model.jnt_range[jid, 0]))
+            self._gripper[s] = (
+                int(model.jnt_qposadr[jid]),
+                float(model.jnt_range[jid, 0]),
+                float(model.jnt_range[jid, 1] - model.jnt_range[jid, 0]),
+            )
 
         self._q_backup = np.empty(model.nq)
         self._last_v = np.zeros(nv)
         self.data.qpos[:] = q_init
         self._forward()
 
-    # ----------------------------------------------------------------------------------------------------------
+    # --------------------------------------------------------------------------------------------------------
     # Public API (as WholeBodyIK)
-    # ----------------------------------------------------------------------------------------------------------
+    # --------------------------------------------------------------------------------------------------------
 
     @property
     def q(self) -> np.ndarray:
@@ -331,8 +390,8 @@ class FastWholeBodyIK:
             (nq - 7,) joint position commands in the model's joint order.
 
         Raises:
-            TactError: for a bad ``dt``, base pose or targets (wrong shapes, missing sides, non-finite values),
-                or when daqp finds no solution. The IK state is then left as it was.
+            TactError: for a bad ``dt``, base pose or targets (wrong shapes, missing sides, non-finite
+                values), or when daqp finds no solution. The IK state is then left as it was.
         """
         if not (dt > 0.0 and math.isfinite(dt)):
             raise TactError(f"dt must be a finite number > 0 [s], got {dt}")
@@ -348,7 +407,9 @@ class FastWholeBodyIK:
         try:
             H, c = self._objective()
             if not math.isfinite(c @ c):
-                raise TactError("non-finite IK problem: check base_qpos, the targets and the gripper openings")
+                raise TactError(
+                    "non-finite IK problem: check base_qpos, the targets and the gripper openings"
+                )
             self._bounds()
             x, _, exitflag, _ = daqp.solve(H, c, self._no_rows, self._ub, self._lb, self._sense)
             if exitflag <= 0:
@@ -378,9 +439,9 @@ class FastWholeBodyIK:
                 out[f"{s}_{k}"] = float(np.linalg.norm(self._err[self._slot[f"{s}_{k}"], :3]))
         return out
 
-    # ----------------------------------------------------------------------------------------------------------
+    # --------------------------------------------------------------------------------------------------------
     # QP assembly
-    # ----------------------------------------------------------------------------------------------------------
+    # --------------------------------------------------------------------------------------------------------
 
     def _forward(self) -> None:
         """Frame poses and Jacobian prerequisites (what ``mink.Configuration.update`` computes)."""
@@ -394,29 +455,30 @@ class FastWholeBodyIK:
             if tg.com.shape != (3,):
                 raise TactError(f"targets.com has shape {tg.com.shape}, expected (3,)")
             for s in SIDES:
-                for what, arr, shape in (("feet", tg.feet[s], (4, 4)), ("elbows", tg.elbows[s], (3,)),
-                                         ("wrists", tg.wrists[s], (3,)),
-                                         ("wrist_rotations", tg.wrist_rotations[s], (3, 3))):
+                for what, arr, shape in (
+                    ("feet", tg.feet[s], (4, 4)),
+                    ("elbows", tg.elbows[s], (3,)),
+                    ("wrists", tg.wrists[s], (3,)),
+                    ("wrist_rotations", tg.wrist_rotations[s], (3, 3)),
+                ):
                     if arr.shape != shape:
                         raise TactError(f"targets.{what}[{s!r}] has shape {arr.shape}, expected {shape}")
                 if s in self._gripper:
                     float(tg.grippers[s])
             yaw = float(tg.pelvis_yaw)
         except (KeyError, AttributeError, TypeError, ValueError) as exc:
-            raise TactError(f"bad IK targets ({type(exc).__name__}: {exc}); every side in {SIDES} needs "
-                            "array targets") from exc
+            raise TactError(
+                f"bad IK targets ({type(exc).__name__}: {exc}); every side in {SIDES} needs array targets"
+            ) from exc
         # Only now write the buffers, so that rejected targets leave the previous ones in place.
         self._com_target[:] = tg.com
-        t, slot = self._targets, self._slot
-        for s in SIDES:
-            foot = t[slot[f"{s}_foot"]]
-            mujoco.mju_mat2Quat(foot[:4], tg.feet[s][:3, :3].ravel())  # as mink.SO3.from_matrix
-            foot[4:] = tg.feet[s][:3, 3]
-            t[slot[f"{s}_elbow"], 4:] = tg.elbows[s]  # identity rotation: position-only target
-            wrist = t[slot[f"{s}_wrist"]]
-            mujoco.mju_mat2Quat(wrist[:4], tg.wrist_rotations[s].ravel())
-            wrist[4:] = tg.wrists[s]
-        pelvis = t[slot["pelvis"]]  # pure yaw rotation, zero translation (position cost 0)
+        for s, (foot_q, foot_p, elbow_p, wrist_q, wrist_p) in self._target_views.items():
+            mujoco.mju_mat2Quat(foot_q, tg.feet[s][:3, :3].ravel())  # as mink.SO3.from_matrix
+            foot_p[:] = tg.feet[s][:3, 3]
+            elbow_p[:] = tg.elbows[s]  # the rotation stays the identity: a position-only target
+            mujoco.mju_mat2Quat(wrist_q, tg.wrist_rotations[s].ravel())
+            wrist_p[:] = tg.wrists[s]
+        pelvis = self._targets[_PELVIS_SLOT]  # pure yaw rotation, zero translation (position cost 0)
         pelvis[0] = math.cos(yaw / 2)
         pelvis[3] = math.sin(yaw / 2)
         self._has_targets = True
@@ -424,20 +486,19 @@ class FastWholeBodyIK:
     def _frame_tasks(self) -> None:
         """World-aligned Jacobians, errors and jlog factors of all frame and relative frame tasks."""
         m, d = self.model, self.data
-        jw, xmat, err, factor, tgt = self._jw, self._xmat, self._err, self._factor, self._targets
-        for i, sid in self._slot_site:
-            mujoco.mj_jacSite(m, d, jw[i, :3], jw[i, 3:], sid)
-        k = self._pelvis_slot
-        mujoco.mj_jacBody(m, d, jw[k, :3], jw[k, 3:], self._pelvis)
-        self._jw_rel[:, :, :6] = 0.0  # minus the pelvis' motion at the frame = the free-joint columns (module doc)
-        xmat[self._site_slots] = d.site_xmat[self._site_ids]
-        xmat[k] = d.xmat[self._pelvis]
-        root = _pose(d.xmat[self._pelvis], d.xpos[self._pelvis])
-        for i, sid in self._foot_slots:
-            frame_task(tgt[i], _pose(d.site_xmat[sid], d.site_xpos[sid]), err[i], factor[i])
-        frame_task(tgt[k], root, err[k], factor[k])
-        for i, sid in self._rel_slots:
-            relative_frame_task(tgt[i], _pose(d.site_xmat[sid], d.site_xpos[sid]), root, err[i], factor[i])
+        for jacp, jacr, sid in self._site_jac_args:
+            mujoco.mj_jacSite(m, d, jacp, jacr, sid)
+        mujoco.mj_jacBody(m, d, *self._pelvis_jac, self._pelvis)
+        # Minus the pelvis' motion at the frame = zeroing the free-joint columns (module docstring).
+        self._jw_rel[:, :, :6] = 0.0
+        np.take(d.site_xmat, self._site_ids, axis=0, out=self._xmat[:_PELVIS_SLOT])
+        self._xmat[_PELVIS_SLOT] = d.xmat[self._pelvis]
+        root = _pose(*self._pelvis_pose)
+        for target, pose, err, factor in self._sole_task_args:
+            frame_task(target, _pose(*pose), err, factor)
+        frame_task(self._pelvis_task_args[0], root, *self._pelvis_task_args[1:])
+        for target, pose, err, factor in self._relative_task_args:
+            relative_frame_task(target, _pose(*pose), root, err, factor)
 
     def _objective(self) -> tuple[np.ndarray, np.ndarray]:
         """QP Hessian and linear term, as ``mink.solve_ik._compute_qp_objective``."""
@@ -451,7 +512,7 @@ class FastWholeBodyIK:
         # Frame rows, batched: W_i = cost_i * (F_i diag(R_i^T, R_i^T)) Jw_i, e_i = -cost_i * err_i.
         self._frame_tasks()
         fb = self._factor_body
-        np.matmul(self._factor.reshape(-1, 12, 3), self._rt, out=fb.reshape(-1, 12, 3))  # F @ diag(R^T, R^T)
+        np.matmul(self._factor.reshape(-1, 12, 3), self._rt, out=fb.reshape(-1, 12, 3))  # F diag(R^T, R^T)
         fb *= self._cost_col
         np.matmul(fb, self._jw, out=self._W_frames)
         np.multiply(self._neg_cost, self._err, out=self._e_frames)
@@ -460,7 +521,9 @@ class FastWholeBodyIK:
         c = -(e @ W)
         # Posture task (masked identity Jacobian): Hessian cost^2 on the diagonal, linear term cost^2 * e.
         H.flat[:: nv + 1] += self._posture_diag + (self.params.damping + mu)
-        c += self._posture_w2 * posture_task(self.model, self.data.qpos, self._posture_target, self._free_dofs)
+        c += self._posture_w2 * posture_task(
+            self.model, self.data.qpos, self._posture_target, self._free_dofs
+        )
         return H, c
 
     def _bounds(self) -> None:

@@ -33,6 +33,7 @@ PHASES = ("double", "left_support", "right_support")
 """Support phases returned by :meth:`FootstepPlanner.phase`."""
 
 _MAX_STEPS = 2000
+_GRID_EXTRA = 500  # samples of ZMP reference evaluated beyond the requested window
 
 
 def _wrap(angle: float) -> float:
@@ -181,7 +182,7 @@ class _Plan:
     knot_t: np.ndarray  # (K,)
     knot_z: np.ndarray  # (K, 2)
     knot_dz: np.ndarray  # (K-1, 2) = knot_z[1:] - knot_z[:-1]
-    knot_dt: np.ndarray  # (K-1,)
+    knot_inv_dt: np.ndarray  # (K-1,) = 1 / (knot_t[1:] - knot_t[:-1])
 
 
 class FootstepPlanner:
@@ -209,6 +210,7 @@ class FootstepPlanner:
         self._grid_t0 = 0.0
         self._grid_dt = 0.0
         self._grid_pad = 0
+        self._grid_tail = False
 
     # ----------------------------------------------------------------------------------------------- state
     @staticmethod
@@ -323,9 +325,9 @@ class FootstepPlanner:
     def walk_to(self, x: float, y: float, yaw: float, t_now: float) -> tuple[Footstep, ...]:
         """Queue clamped alternating footsteps to a goal mid-pose, plus one final aligning step.
 
-        BWC ``walkToRelativePose`` with ``lastFootstepNum = 0``.
-        The first swing foot is the left one when ``y >= 0``; each step moves the mid-pose by the clamped
-        remaining displacement (expressed in the current mid-pose frame) until it is within 1e-6 of the goal.
+        As BWC's ``walkToRelativePose`` with ``lastFootstepNum = 0``: the first swing foot is the left one
+        when ``y >= 0``; each step moves the mid-pose by the clamped remaining displacement (expressed in the
+        current mid-pose frame) until it is within 1e-6 of the goal.
 
         Args:
             x: Goal forward displacement in the current mid-pose frame [m].
@@ -474,49 +476,47 @@ class FootstepPlanner:
         return popped
 
     # -------------------------------------------------------------------------------------------- queries
-    def _support_zmp(self, side: str, pose: tuple[np.ndarray, float]) -> np.ndarray:
-        pos, yaw = pose
-        inward = -self.params.zmp_inward_offset * _side_sign(side)
-        return pos + inward * np.array([-math.sin(yaw), math.cos(yaw)])
-
     def _plan(self) -> _Plan:
         if self._plan_cache is not None:
             return self._plan_cache
-        poses = dict(self._feet)
-        flat = self._flat
-        knots: list[tuple[float, np.ndarray]] = []
+        poses = self._flat(self._feet)  # {side: (x, y, yaw)} floats: this runs at every queue change
+        inward = self.params.zmp_inward_offset
+        kt: list[float] = []
+        kz: list[tuple[float, float]] = []
         pre = []
         starts = []
         for step in self._queue:
-            pre.append(flat(poses))
+            pre.append(dict(poses))
             starts.append(step.transit_start)
             support = _other(step.foot)
-            zs = self._support_zmp(support, poses[support])
-            knots.append((step.transit_start, self._mid_of(poses)[0]))
-            knots.append((step.swing_start, zs))
-            knots.append((step.swing_end, zs))
-            poses[step.foot] = (step.pos, step.yaw)
-            knots.append((step.transit_end, self._mid_of(poses)[0]))
-        if not knots:
-            mid = self._mid_of(poses)[0]
-            knots = [(0.0, mid), (1.0, mid)]
+            sx, sy, syaw = poses[support]
+            off = -inward * _side_sign(support)
+            zs = (sx - off * math.sin(syaw), sy + off * math.cos(syaw))
+            (lx, ly, _), (rx, ry, _) = poses["left"], poses["right"]
+            kt += [step.transit_start, step.swing_start, step.swing_end]
+            kz += [(0.5 * (lx + rx), 0.5 * (ly + ry)), zs, zs]
+            x, y = step.pos.tolist()
+            poses[step.foot] = (x, y, step.yaw)
+            (lx, ly, _), (rx, ry, _) = poses["left"], poses["right"]
+            kt.append(step.transit_end)
+            kz.append((0.5 * (lx + rx), 0.5 * (ly + ry)))
+        if not kt:
+            (lx, ly, _), (rx, ry, _) = poses["left"], poses["right"]
+            kt, kz = [0.0, 1.0], [(0.5 * (lx + rx), 0.5 * (ly + ry))] * 2
         # Drop knots at the time of the previous one (a step's transit_end is the next one's transit_start).
-        dedup = [knots[0]]
-        for tk, zk in knots[1:]:
-            if tk > dedup[-1][0] + 1e-12:
-                dedup.append((tk, zk))
-        if len(dedup) == 1:
-            dedup.append((dedup[0][0] + 1.0, dedup[0][1]))
-        knot_t = np.array([k[0] for k in dedup])
-        knot_z = np.array([k[1] for k in dedup])
-        pre.append(flat(poses))  # poses after the last step
+        keep = [0] + [i for i in range(1, len(kt)) if kt[i] > kt[i - 1] + 1e-12]
+        if len(keep) == 1:
+            kt, kz, keep = [kt[0], kt[0] + 1.0], [kz[0], kz[0]], [0, 1]
+        knot_t = np.array([kt[i] for i in keep])
+        knot_z = np.array([kz[i] for i in keep])
+        pre.append(dict(poses))  # poses after the last step
         self._plan_cache = _Plan(
             starts=starts,
             pre=pre,
             knot_t=knot_t,
             knot_z=knot_z,
             knot_dz=np.diff(knot_z, axis=0),
-            knot_dt=np.diff(knot_t),
+            knot_inv_dt=1.0 / np.diff(knot_t),
         )
         return self._plan_cache
 
@@ -530,18 +530,24 @@ class FootstepPlanner:
             Reference ZMP (n, 2) [m].
         """
         plan = self._plan()
-        t = np.asarray(t, dtype=float)
-        idx = np.clip(np.searchsorted(plan.knot_t, t, side="right") - 1, 0, plan.knot_t.shape[0] - 2)
-        s = np.clip((t - plan.knot_t[idx]) / plan.knot_dt[idx], 0.0, 1.0)
-        return plan.knot_z[idx] + plan.knot_dz[idx] * _smoothstep(s)[..., None]
+        t = np.atleast_1d(np.asarray(t, dtype=float))
+        idx = np.searchsorted(plan.knot_t, t, side="right")
+        idx -= 1
+        np.clip(idx, 0, plan.knot_t.shape[0] - 2, out=idx)
+        s = t - plan.knot_t.take(idx)
+        s *= plan.knot_inv_dt.take(idx)
+        np.clip(s, 0.0, 1.0, out=s)
+        # take() is ~2x faster than fancy indexing here (this runs at every queue change).
+        return plan.knot_z.take(idx, axis=0) + plan.knot_dz.take(idx, axis=0) * _smoothstep(s)[..., None]
 
     def zmp_reference(self, t_start: float, n: int, dt: float) -> np.ndarray:
         """Reference ZMP at ``t_start + i * dt`` for i < n, as a read-only (n, 2) [m] array.
 
-        The reference is evaluated once on a grid (origin ``t_start``, spacing ``dt``, to the last knot plus
-        ``n`` samples) whenever the queue changes; later calls on the same grid (``t_start`` a multiple of
-        ``dt`` away from the origin, within 1e-3 dt) return a slice of it, so a 1000-sample window costs about
-        a microsecond.
+        The reference is evaluated on a grid (origin ``t_start``, spacing ``dt``, ``n + 500`` samples, or up
+        to ``n`` samples past the last knot) when the queue has changed or the window runs off the grid; other
+        calls (``t_start`` a multiple of ``dt`` from the origin, within 1e-3 dt) return a slice of it. Called
+        once per tick with n = 1000 this costs about a microsecond, plus one ~1500-sample evaluation per 500
+        ticks or queue change.
 
         Args:
             t_start: Time of the first sample [s].
@@ -557,14 +563,18 @@ class FootstepPlanner:
             k_float = (t_start - self._grid_t0) / dt
             k = round(k_float)
             if k >= 0 and abs(k_float - k) < 1e-3:
-                if k + n > grid.shape[0]:
-                    k = grid.shape[0] - n  # beyond the last knot: the reference is constant there
-                return grid[k : k + n]
+                m = grid.shape[0]
+                if k + n <= m:
+                    return grid[k : k + n]
+                if self._grid_tail:  # the grid ends n samples into the constant part after the last knot
+                    return grid[m - n :]
         plan = self._plan()
-        m = max(0, math.ceil((plan.knot_t[-1] - t_start) / dt)) + 1 + n
+        n_knots = max(0, math.ceil((plan.knot_t[-1] - t_start) / dt)) + 1  # samples up to the last knot
+        m = min(n + _GRID_EXTRA, n_knots + n)
         grid = self.zmp_reference_at(t_start + dt * np.arange(m))
         grid.setflags(write=False)
         self._grid, self._grid_t0, self._grid_dt, self._grid_pad = grid, float(t_start), float(dt), int(n)
+        self._grid_tail = m == n_knots + n
         return grid[:n]
 
     def _locate(self, t: float) -> int:

@@ -8,18 +8,18 @@ The model, for each horizontal axis independently (x and y are the two columns o
     z[k]   = C x[k],            C = [1, 0, -h/g]   (the ZMP of the cart-table model)
 
 The cost is ``sum_k q (z[k] - z_ref[k])^2 + r u[k]^2`` with no error integrator (the non-integral form of
-CCC's ``PreviewControlZmp``, not Katayama's servo form). With P the solution of the discrete algebraic Riccati
-equation
-(scipy ``solve_discrete_are``) and ``M = 1 / (r + B'PB)``::
+CCC's ``PreviewControlZmp``, not Katayama's servo form). With P the solution of the discrete algebraic
+Riccati equation (scipy ``solve_discrete_are``) and ``M = 1 / (r + B'PB)``::
 
     K   = M B'PA                                   (state feedback, (3,))
     f_i = M B' [(A - BK)']^i C' q    for i < N-1   (preview gains)
     f_N-1 = M B' [(A - BK)']^(N-1) P C'            (tail correction, euslisp/jskeus PR #551)
     u[k] = -K x[k] + sum_{i=0}^{N-1} f_i z_ref[k + 1 + i]
 
-The tail gain stands for the reference held constant beyond the horizon: ``P C'`` is close to the exact
-infinite sum ``(I - (A - BK)')^-1 C' q`` (they differ by ~2e-5 relative at the BWC settings), so ``sum_i f_i``
-equals ``K[0]`` to ~1e-7 relative: a CoM at rest above a constant reference gets exactly zero jerk.
+The tail gain stands for the reference held constant beyond the horizon: ``P C'`` is close to, not equal to,
+the exact infinite sum ``(I - (A - BK)')^-1 C' q`` (the tail gains differ by < 1e-4 relative at the BWC
+settings), so ``sum_i f_i`` equals ``K[0]`` to ~1e-7 relative: a CoM at rest above a constant reference gets
+(almost exactly) zero jerk.
 
 The module also holds the LIPM maps used by the rest of the walking layer (:func:`omega`, :func:`dcm`,
 :func:`zmp_from_com`, :func:`lipm_step`).

@@ -17,7 +17,7 @@ One :meth:`WalkingController.update` per control tick ``dt`` at time ``t`` does,
    = commanded = plan) the deviation stays zero up to the ``k_zv`` feed-forward. Optionally
    (``measured_com_tau`` finite) the deviation is first pulled towards the measured one,
    ``delta += b (delta_meas - delta)`` with ``b = dt / (measured_com_tau + dt)``.
-6. Foot wrenches: ``m g`` and ``m omega^2 (c_meas - z_ctrl)`` split between the planned feet at ``t`` so that
+6. Foot wrenches: ``m g`` and ``m omega^2 (c_meas - z_ctrl)`` split between the planned feet so that
    their ZMP is ``z_ctrl`` (:meth:`~lerobot_tact.controllers.foot_damping.FootDamping.distribute_wrench`, load
    shares from the planner).
 7. Foot damping integrates the measured-minus-commanded wrench into sole offsets, and the feet targets are the
@@ -96,9 +96,11 @@ class WalkingControllerParams:
             )
 
 
-@dataclass(frozen=True, eq=False)
 class WalkingTargets:
-    """Output of one tick of the walking layer.
+    """Output of one tick of the walking layer (read-only by convention).
+
+    ``diagnostics`` is built on first access (about 8 us of array building per tick): read it only on the
+    ticks that log.
 
     Attributes:
         com: CoM target position (3,) [m] for the IK at ``t + dt`` (z = the LIPM height).
@@ -113,11 +115,37 @@ class WalkingTargets:
             ``{side: (6,)}`` in the sole frames [N, N m].
     """
 
-    com: np.ndarray
-    com_vel: np.ndarray
-    feet: dict
-    phase: str
-    diagnostics: dict
+    __slots__ = ("_diagnostics", "_raw", "com", "com_vel", "feet", "phase")
+
+    def __init__(self, com: np.ndarray, com_vel: np.ndarray, feet: dict, phase: str, raw: tuple) -> None:
+        self.com = com
+        self.com_vel = com_vel
+        self.feet = feet
+        self.phase = phase
+        self._raw = raw
+        self._diagnostics: dict | None = None
+
+    @property
+    def diagnostics(self) -> dict:
+        """The diagnostics dict (see the class docstring), built once on first access."""
+        if self._diagnostics is None:
+            zr, zp, zc, zm, xp, xm, cp, phase, wl, feet_plan, offsets, cmd, meas = self._raw
+            self._diagnostics = {
+                "zmp_ref": np.array(zr),
+                "zmp_plan": np.array(zp),
+                "zmp_ctrl": np.array(zc),
+                "zmp_meas": np.array(zm) if zm is not None else np.full(2, np.nan),
+                "dcm_plan": np.array(xp),
+                "dcm_meas": np.array(xm),
+                "com_plan": np.array(cp),
+                "phase": phase,
+                "support_weights": {"left": wl, "right": 1.0 - wl},
+                "feet_plan": {side: (np.array([x, y, z]), yaw) for side, (x, y, z, yaw) in feet_plan.items()},
+                "damping_offsets": {side: np.array(offsets[side]) for side in SIDES},
+                "wrench_cmd": {side: np.array(cmd[side]) for side in SIDES},
+                "wrench_meas": {side: np.array(meas[side]) for side in SIDES},
+            }
+        return self._diagnostics
 
 
 def _rotation(yaw: float, droll: float, dpitch: float) -> np.ndarray:
@@ -262,6 +290,7 @@ class WalkingController:
                 f"com_meas={com_meas!r}, com_vel_meas={com_vel_meas!r} are not allowed: "
                 "expected finite (3,) arrays"
             )
+        meas = _check_wrenches("wrench_meas", wrench_meas)  # validate everything before changing any state
         w, ch, sh = self.omega, self._ch, self._sh
         planner, preview = self.planner, self.preview
 
@@ -311,7 +340,6 @@ class WalkingController:
         m = self.params.mass
         mw2 = m * w * w
         damping = self.damping
-        meas = _check_wrenches("wrench_meas", wrench_meas)
         cmd = damping._distribute(
             zcx, zcy, m * self.params.gravity, (mw2 * (mx - zcx), mw2 * (my - zcy)), feet_xy, wl
         )
@@ -325,20 +353,19 @@ class WalkingController:
             dz, droll, dpitch = offsets[side]
             feet[side] = (np.array([x, y, z + dz]), _rotation(yaw, droll, dpitch))
 
-        zm = _zmp_of(meas, feet_xy, self.params.damping.min_fz)
-        diagnostics = {
-            "zmp_ref": np.array([zrx, zry]),
-            "zmp_plan": np.array([zpx, zpy]),
-            "zmp_ctrl": np.array([zcx, zcy]),
-            "zmp_meas": np.array(zm) if zm is not None else np.full(2, np.nan),
-            "dcm_plan": np.array([xpx, xpy]),
-            "dcm_meas": np.array([xmx, xmy]),
-            "com_plan": np.array([cpx, cpy, self.com_height]),
-            "phase": phase,
-            "support_weights": {"left": wl, "right": 1.0 - wl},
-            "feet_plan": {side: (np.array([x, y, z]), yaw) for side, (x, y, z, yaw) in feet_plan.items()},
-            "damping_offsets": {side: np.array(offsets[side]) for side in SIDES},
-            "wrench_cmd": {side: np.array(cmd[side]) for side in SIDES},
-            "wrench_meas": {side: np.array(meas[side]) for side in SIDES},
-        }
-        return WalkingTargets(com=com, com_vel=com_vel, feet=feet, phase=phase, diagnostics=diagnostics)
+        raw = (
+            (zrx, zry),
+            (zpx, zpy),
+            (zcx, zcy),
+            _zmp_of(meas, feet_xy, self.params.damping.min_fz),
+            (xpx, xpy),
+            (xmx, xmy),
+            (cpx, cpy, self.com_height),
+            phase,
+            wl,
+            feet_plan,
+            dict(offsets),  # the damping replaces (never mutates) its per-side lists
+            cmd,
+            meas,
+        )
+        return WalkingTargets(com, com_vel, feet, phase, raw)

@@ -34,6 +34,10 @@ TAXEL_OFFSET = 0.004
 PROXIMITY_RANGE = 0.10
 """Proximity range [m]: intensity 1 at contact, 0 at and beyond this distance."""
 
+PROXIMITY_RAY_START = 0.02
+"""Rays start this far inside the link surface [m] (robot geoms are excluded), so a cell pressed into a soft
+object sees the object's near face and reads 1, not the far face."""
+
 CELL_SITE_THICKNESS = 0.001
 """Half thickness of the visual cell discs [m]."""
 
@@ -182,8 +186,10 @@ class Skin:
         """(N,) proximity intensity in [0, 1]: 1 at contact, 0 beyond ``proximity_range``; robot geoms ignored."""
         pos, nrm = self.cell_frames(data)
         r = self.proximity_range
+        start = pos - PROXIMITY_RAY_START * nrm
         for i in range(self.n_cells):
-            d = mujoco.mj_ray(self.model, data, pos[i], nrm[i], _RAY_GROUPS, 1, -1, self._geomid)
+            d = mujoco.mj_ray(self.model, data, start[i], nrm[i], _RAY_GROUPS, 1, -1, self._geomid)
+            d = max(d - PROXIMITY_RAY_START, 0.0) if d >= 0 else -1.0
             self._prox[i] = 0.0 if d < 0 or d >= r else 1.0 - d / r
         return self._prox.copy()
 

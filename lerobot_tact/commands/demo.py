@@ -30,7 +30,7 @@ FOREARM_HEIGHT = 1.18
 """Height of the forearm axes in the hug [m]: below the box's middle, at the lower rows of the chest."""
 
 ELBOW_BEHIND_CHEST = 0.015
-"""The elbows sit this far behind the chest skin [m], so the forearms lie along the whole side of the box."""
+"""The elbows sit this far behind the chest skin [m], so the forearm skin starts at the box's back edge."""
 
 ARM_OPEN_CLEARANCE = 0.065
 """Gap between the forearms and the box's sides with the arms open [m]."""
@@ -68,7 +68,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p = subparsers.add_parser(
         "demo",
         help="press the box against the robot and picture the skin",
-        description=__doc__.split("\n\n")[0],
+        description="Stand the robot, press the box against its forearms and chest, and picture the skin.",
     )
     p.add_argument("--out", default="outputs/demo", help="output folder (default: outputs/demo)")
     return p
@@ -279,11 +279,18 @@ def _render(model, data, out: pathlib.Path, image_shape, Image) -> list[pathlib.
     import mujoco
 
     from lerobot_tact.envs import names
+    from lerobot_tact.errors import TactError
 
     h, w, _ = image_shape
     head_opt = mujoco.MjvOption()
-    head_opt.sitegroup[2] = 0  # skin cell discs: invisible to the robot's own camera, and ~13 ms cheaper
-    with mujoco.Renderer(model, h, w) as r:
+    head_opt.sitegroup[2] = 0  # skin cell discs: invisible to the robot's own camera, and much cheaper
+    try:
+        head_renderer = mujoco.Renderer(model, h, w)
+    except Exception as e:  # no OpenGL backend
+        raise TactError(
+            f"cannot render ({type(e).__name__}: {e}); run headless with MUJOCO_GL=egl (or osmesa)"
+        ) from e
+    with head_renderer as r:
         r.update_scene(data, camera=names.HEAD_CAMERA, scene_option=head_opt)
         head = r.render()
     with mujoco.Renderer(model, 480, 640) as r:

@@ -6,9 +6,9 @@ import math
 
 import numpy as np
 import pytest
-
 from lerobot_tact.controllers.dcm_feedback import DcmFeedback, DcmFeedbackParams, com_acc_from_zmp
 from lerobot_tact.controllers.preview_control import dcm, lipm_step, omega
+
 from lerobot_tact.errors import TactError
 
 H = 0.8
@@ -37,12 +37,16 @@ def test_control_zmp_law():
     )
     np.testing.assert_allclose(z, [0.1 + 0.02 * 0.5 + 2.0 * 0.01, -0.05 + 0.02 * 1.0 + 2.0 * 0.02])
     # No error, no reference motion: the plan itself.
-    np.testing.assert_allclose(fb.control_zmp(np.ones(2), np.zeros(2), np.ones(2) * 3, np.ones(2) * 3), np.ones(2))
+    np.testing.assert_allclose(
+        fb.control_zmp(np.ones(2), np.zeros(2), np.ones(2) * 3, np.ones(2) * 3), np.ones(2)
+    )
 
 
 def test_com_acc_from_zmp():
     w = omega(H)
-    np.testing.assert_allclose(com_acc_from_zmp(np.array([0.1, 0.0]), np.array([0.0, 0.02]), w), [0.1 * w**2, -0.02 * w**2])
+    np.testing.assert_allclose(
+        com_acc_from_zmp(np.array([0.1, 0.0]), np.array([0.0, 0.02]), w), [0.1 * w**2, -0.02 * w**2]
+    )
 
 
 @pytest.mark.parametrize("k", [1.5, 2.0, 4.0])

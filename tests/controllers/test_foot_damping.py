@@ -6,8 +6,8 @@ import math
 
 import numpy as np
 import pytest
-
 from lerobot_tact.controllers.foot_damping import DampingGains, FootDamping, FootDampingParams, measured_zmp
+
 from lerobot_tact.errors import TactError
 
 DT = 0.002
@@ -33,11 +33,15 @@ def test_params_validate():
     with pytest.raises(TactError, match="cop_margin"):
         FootDampingParams(cop_margin=0.07)
     with pytest.raises(TactError, match="phase"):
-        FootDamping(FootDampingParams()).update("flying", both(wrench(), wrench()), both(wrench(), wrench()), DT)
+        FootDamping(FootDampingParams()).update(
+            "flying", both(wrench(), wrench()), both(wrench(), wrench()), DT
+        )
     with pytest.raises(TactError, match="wrench_meas"):
         FootDamping(FootDampingParams()).update("double", {"left": wrench()}, both(wrench(), wrench()), DT)
     with pytest.raises(TactError, match="dt"):
-        FootDamping(FootDampingParams()).update("double", both(wrench(), wrench()), both(wrench(), wrench()), 0.0)
+        FootDamping(FootDampingParams()).update(
+            "double", both(wrench(), wrench()), both(wrench(), wrench()), 0.0
+        )
 
 
 def test_bwc_gain_table():
@@ -48,7 +52,11 @@ def test_bwc_gain_table():
         1.0,
     )
     assert p.single_support.wrench_gain_z == 0.0
-    assert (p.double_support.damper_z, p.double_support.spring_z, p.double_support.wrench_gain_z) == (1e4, 0.0, 1.0)
+    assert (p.double_support.damper_z, p.double_support.spring_z, p.double_support.wrench_gain_z) == (
+        1e4,
+        0.0,
+        1.0,
+    )
     assert p.swing.wrench_gain_z == p.swing.wrench_gain_rot == 0.0 and p.swing.spring_rot > 0
 
 
@@ -176,5 +184,7 @@ def test_distribute_wrench_single_support_and_clipping():
 
 def test_measured_zmp_unloaded_is_nan():
     assert np.all(np.isnan(measured_zmp(both(wrench(1.0), wrench(0.0)), FEET)))
-    z = measured_zmp(both(wrench(100.0, tx=0.0, ty=-2.0), wrench(0.0)), FEET)  # CoP 2 cm ahead of the left sole
+    z = measured_zmp(
+        both(wrench(100.0, tx=0.0, ty=-2.0), wrench(0.0)), FEET
+    )  # CoP 2 cm ahead of the left sole
     np.testing.assert_allclose(z, [0.02, 0.105])

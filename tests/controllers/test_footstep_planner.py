@@ -6,8 +6,8 @@ import math
 
 import numpy as np
 import pytest
-
 from lerobot_tact.controllers.footstep_planner import Footstep, FootstepParams, FootstepPlanner
+
 from lerobot_tact.errors import TactError
 
 DT = 0.002
@@ -252,3 +252,18 @@ def test_swing_trajectory():
     other = "right" if step.foot == "left" else "left"
     for t in np.linspace(step.transit_start, step.transit_end, 17):
         np.testing.assert_allclose(planner.foot_poses(t)[other][0][:2], planner.feet[other][0], atol=1e-12)
+
+
+def test_zmp_reference_cache_matches_direct_evaluation_every_tick():
+    """Called every tick (as the walking controller does), across grid refills, a queue change and the end."""
+    planner = make()
+    planner.walk_to(0.6, 0.0, 0.0, t_now=0.0)
+    t_end = planner.queue[-1].transit_end + 2.5
+    for k in range(round(t_end / DT)):
+        t = k * DT
+        if k == 1500:
+            planner.advance(t)  # pops a step: the queue changes
+        window = planner.zmp_reference(t, 1001, DT)
+        if k % 37 == 0 or k in (1499, 1500, 1501):
+            np.testing.assert_allclose(window, planner.zmp_reference_at(t + DT * np.arange(1001)), atol=1e-12)
+    assert not window.flags.writeable

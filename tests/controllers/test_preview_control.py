@@ -6,17 +6,17 @@ import math
 
 import numpy as np
 import pytest
-
 from lerobot_tact.controllers.footstep_planner import FootstepParams, FootstepPlanner
 from lerobot_tact.controllers.preview_control import (
-    PreviewControlParams,
     PreviewController,
+    PreviewControlParams,
     dcm,
     lipm_step,
     omega,
     preview_gains,
     zmp_from_com,
 )
+
 from lerobot_tact.errors import TactError
 
 H = 0.8

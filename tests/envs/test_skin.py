@@ -145,6 +145,13 @@ def test_proximity_rises_as_object_approaches_and_ignores_robot():
     assert np.all(Skin(model, LAYOUT).proximity(data) == 0.0)
 
 
+def test_proximity_is_one_under_pressed_cells(chest_press):
+    skin, data, touch = _touch_after(chest_press, [-30.0, 0, 0])
+    prox = skin.proximity(data)
+    pressed = np.flatnonzero(touch > 0)
+    assert np.all(prox[pressed] > 0.95), prox[pressed]
+
+
 def test_read_shapes_and_modes(chest_press):
     skin, data, _ = _touch_after(chest_press, [-20.0, 0, 0])
     full = skin.read(data)

@@ -74,6 +74,10 @@ def obs_only(batch: dict) -> dict:
     return {k: v for k, v in batch.items() if k.startswith("observation.")}
 
 
-@pytest.fixture
-def tiny_config():
-    return make_config
+@pytest.fixture(autouse=True)
+def _one_torch_thread():
+    """Tiny models run as fast on one thread, which does not spin against other processes."""
+    n = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(n)

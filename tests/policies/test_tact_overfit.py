@@ -7,7 +7,7 @@ from lerobot_tact.policies.tact.modeling_tact import TACTPolicy
 
 from tests.policies.conftest import make_config
 
-N_CELLS, N_SAMPLES, STEPS = 8, 64, 300
+N_CELLS, N_SAMPLES, STEPS = 8, 64, 150
 
 
 def _dataset(chunk: int):

@@ -1,0 +1,256 @@
+"""FastWholeBodyIK solves the same QP as the mink WholeBodyIK (same velocities and configurations)."""
+
+import dataclasses
+
+import mujoco
+import numpy as np
+import pytest
+from lerobot_tact.controllers import fast_ik
+from lerobot_tact.controllers.fast_ik import FastWholeBodyIK
+from lerobot_tact.controllers.whole_body_ik import SIDES, IKParams, IKTargets, WholeBodyIK
+from lerobot_tact.envs.scene import robot_only_model
+
+from lerobot_tact.errors import TactError
+
+GRIPPERS = {"l": "l_gripper", "r": "r_gripper"}
+DT = 0.002
+RTOL = 1e-7  # observed ~1e-14: the two differ only in the order of floating-point operations
+# daqp's default primal feasibility tolerance (mink passes no settings): a bound may be overshot by this much
+# in one tick, and the next tick's bound pushes the joint back inside.
+LIMIT_TOL = 1.5e-6
+
+
+@pytest.fixture(scope="module")
+def model():
+    return robot_only_model()
+
+
+def _targets_at(model, q, grippers=(0.0, 0.0)) -> IKTargets:
+    """Targets that the configuration q reaches exactly (all relative targets in the pelvis frame)."""
+    d = mujoco.MjData(model)
+    d.qpos[:] = q
+    mujoco.mj_kinematics(model, d)
+    mujoco.mj_comPos(model, d)
+
+    def pose(site):
+        t = np.eye(4)
+        t[:3, :3] = d.site(site).xmat.reshape(3, 3)
+        t[:3, 3] = d.site(site).xpos
+        return t
+
+    pelvis = d.body("pelvis")
+    rp = pelvis.xmat.reshape(3, 3)
+    return IKTargets(
+        com=d.subtree_com[1].copy(),
+        feet={s: pose(f"{s}_sole") for s in SIDES},
+        pelvis_yaw=0.0,
+        elbows={s: rp.T @ (d.site(f"{s}_elbow").xpos - pelvis.xpos) for s in SIDES},
+        wrists={s: rp.T @ (d.site(f"{s}_wrist").xpos - pelvis.xpos) for s in SIDES},
+        wrist_rotations={s: rp.T @ d.site(f"{s}_wrist").xmat.reshape(3, 3) for s in SIDES},
+        grippers=dict(zip(SIDES, grippers, strict=True)),
+    )
+
+
+def _random_rotation(rng, scale):
+    w = rng.normal(0.0, scale, 3)
+    q = np.empty(4)
+    mujoco.mju_axisAngle2Quat(q, w / max(np.linalg.norm(w), 1e-12), np.linalg.norm(w))
+    r = np.empty(9)
+    mujoco.mju_quat2Mat(r, q)
+    return r.reshape(3, 3)
+
+
+def _random_case(model, rng):
+    """A configuration near the stand pose; targets from another one, randomly offset (often unreachable)."""
+    lo, hi = model.jnt_range[1:, 0], model.jnt_range[1:, 1]
+    q0 = model.key_qpos[0]
+    q = q0.copy()
+    q[7:] = np.clip(q0[7:] + rng.normal(0.0, 0.15, model.nq - 7), lo, hi)
+    q[:3] += rng.normal(0.0, 0.02, 3)
+    quat = np.r_[1.0, rng.normal(0.0, 0.05, 3)]
+    q[3:7] = quat / np.linalg.norm(quat)
+    qt = q.copy()
+    qt[7:] = np.clip(q[7:] + rng.normal(0.0, 0.3, model.nq - 7), lo, hi)
+    tg = _targets_at(model, qt, grippers=rng.uniform(-0.2, 1.2, 2))
+    tg.com = tg.com + rng.normal(0.0, 0.03, 3)
+    tg.pelvis_yaw = float(rng.normal(0.0, 0.3))
+    for s in SIDES:
+        tg.feet[s][:3, 3] += rng.normal(0.0, 0.02, 3)
+        tg.feet[s][:3, :3] = _random_rotation(rng, 0.1) @ tg.feet[s][:3, :3]
+        tg.elbows[s] = tg.elbows[s] + rng.normal(0.0, 0.05, 3)
+        tg.wrists[s] = tg.wrists[s] + rng.normal(0.0, 0.1, 3)
+        tg.wrist_rotations[s] = _random_rotation(rng, 0.5) @ tg.wrist_rotations[s]
+    return q, tg
+
+
+def _assert_same(mink_ik, fast_ik, where):
+    va, vb = mink_ik._last_v, fast_ik._last_v
+    scale = max(np.abs(va).max(), 1e-9)
+    assert np.abs(va - vb).max() <= RTOL * scale, (
+        f"{where}: v differs by {np.abs(va - vb).max():.3e} / {scale:.3e}"
+    )
+    np.testing.assert_allclose(fast_ik.q, mink_ik.q, rtol=0.0, atol=RTOL * scale * DT + 1e-12, err_msg=where)
+
+
+@pytest.mark.parametrize(
+    "params",
+    [
+        IKParams(),
+        IKParams(com_cost=30.0, wrist_orientation_cost=3.0, posture_cost=0.5, damping=1e-2, elbow_cost=0.0),
+    ],
+    ids=["default", "custom"],
+)
+def test_matches_mink_on_random_configurations(model, params):
+    rng = np.random.default_rng(1234)
+    lo, hi = model.jnt_range[1:, 0], model.jnt_range[1:, 1]
+    n_bound_active = 0
+    for case in range(20):
+        q, tg = _random_case(model, rng)
+        mink_ik = WholeBodyIK(model, q, params, gripper_joints=GRIPPERS)
+        fast_ik = FastWholeBodyIK(model, q, params, gripper_joints=GRIPPERS)
+        # The joint state is integrated: later ticks start from the solved configuration.
+        for tick in range(3):
+            q_before = fast_ik.q
+            cmd_a = mink_ik.solve(q[:7], tg, DT)
+            cmd_b = fast_ik.solve(q[:7], tg, DT)
+            _assert_same(mink_ik, fast_ik, f"case {case} tick {tick}")
+            np.testing.assert_allclose(cmd_b, cmd_a, rtol=0.0, atol=1e-9)
+            assert np.all(cmd_b >= lo - LIMIT_TOL) and np.all(cmd_b <= hi + LIMIT_TOL)
+            # Limit rows active: a joint moved exactly by gain * (distance to its limit).
+            step = fast_ik.q[7:] - q_before[7:]
+            gap = np.minimum(
+                np.abs(step - 0.95 * (hi - q_before[7:])), np.abs(step - 0.95 * (lo - q_before[7:]))
+            )
+            n_bound_active += int(np.any(gap < 1e-9))
+        ra, rb = mink_ik.residuals(), fast_ik.residuals()
+        assert ra.keys() == rb.keys()
+        for k in ra:
+            assert rb[k] == pytest.approx(ra[k], rel=1e-9, abs=1e-12), k
+    assert n_bound_active > 0, "no case exercised the joint limits"
+
+
+def test_joint_limits_hold_for_unreachable_targets(model):
+    q0 = model.key_qpos[0].copy()
+    lo, hi = model.jnt_range[1:, 0], model.jnt_range[1:, 1]
+    tg = _targets_at(model, q0)
+    for s in SIDES:  # far out of reach: the arms saturate at their limits
+        tg.wrists[s] = tg.wrists[s] + np.array([1.0, 0.0, 1.5])
+        tg.elbows[s] = tg.elbows[s] + np.array([0.0, 0.0, 1.5])
+    ik = FastWholeBodyIK(model, q0, gripper_joints=GRIPPERS)
+    for _ in range(300):
+        cmd = ik.solve(q0[:7], tg, DT)
+        assert np.all(cmd >= lo - LIMIT_TOL) and np.all(cmd <= hi + LIMIT_TOL)
+    at_limit = np.minimum(cmd - lo, hi - cmd) < 1e-3
+    assert at_limit.any(), "expected some joint at its limit"
+
+
+def test_closed_loop_converges_to_reachable_targets(model):
+    rng = np.random.default_rng(7)
+    q0 = model.key_qpos[0].copy()
+    lo, hi = model.jnt_range[1:, 0], model.jnt_range[1:, 1]
+    legs = slice(7, 19)
+    arms = slice(22, model.nq)
+    for case in range(2):
+        qt = q0.copy()
+        qt[legs] = np.clip(q0[legs] + rng.normal(0.0, 0.03, 12), lo[:12], hi[:12])
+        qt[arms] = np.clip(q0[arms] + rng.normal(0.0, 0.3, model.nq - 22), lo[15:], hi[15:])
+        qt[legs][::6] = q0[legs][::6]  # keep the hip yaws: the pelvis heading target stays 0
+        tg = _targets_at(model, qt)
+        ik = FastWholeBodyIK(model, q0, gripper_joints=GRIPPERS)
+        mink_ik = WholeBodyIK(model, q0, gripper_joints=GRIPPERS) if case == 0 else None
+        for _ in range(300):
+            ik.solve(q0[:7], tg, DT)
+            if mink_ik is not None:
+                mink_ik.solve(q0[:7], tg, DT)
+        res = ik.residuals()
+        assert max(res.values()) < 1e-3, res
+        if mink_ik is not None:  # 300 closed-loop ticks later, still the same trajectory as mink
+            np.testing.assert_allclose(ik.q, mink_ik.q, rtol=0.0, atol=1e-9)
+
+
+def test_reset_and_q(model):
+    q0 = model.key_qpos[0].copy()
+    ik = FastWholeBodyIK(model, q0)
+    q = ik.q
+    q[0] += 1.0
+    assert ik.q[0] == q0[0]  # q is a copy
+    q1 = q0.copy()
+    q1[10] += 0.1
+    ik.reset(q1)
+    np.testing.assert_array_equal(ik.q, q1)
+    with pytest.raises(TactError, match="shape"):
+        ik.reset(q1[:-1])
+
+
+def test_bad_inputs(model):
+    q0 = model.key_qpos[0].copy()
+    good = _targets_at(model, q0)
+    ik = FastWholeBodyIK(model, q0, gripper_joints=GRIPPERS)
+    with pytest.raises(TactError, match="call solve"):
+        ik.residuals()
+    with pytest.raises(TactError, match="q_init has shape"):
+        FastWholeBodyIK(model, q0[:-1])
+    with pytest.raises(TactError, match="finite"):
+        FastWholeBodyIK(model, np.full_like(q0, np.nan))
+    with pytest.raises(TactError, match="daqp only"):
+        FastWholeBodyIK(model, q0, IKParams(solver="quadprog"))
+    with pytest.raises(TactError, match="no gripper joint"):
+        FastWholeBodyIK(model, q0, gripper_joints={"l": "nope"})
+    with pytest.raises(TactError, match="body 1 must be"):
+        other = mujoco.MjModel.from_xml_string(
+            "<mujoco><worldbody><body name='torso'><freejoint/><geom size='0.1'/></body></worldbody></mujoco>"
+        )
+        FastWholeBodyIK(other, np.r_[0.0, 0, 0, 1, 0, 0, 0])
+
+    for dt in (0.0, -0.002, float("nan"), float("inf")):
+        with pytest.raises(TactError, match="dt must be"):
+            ik.solve(q0[:7], good, dt)
+    with pytest.raises(TactError, match="base_qpos"):
+        ik.solve(q0[:6], good, DT)
+
+    def bad(**changes):
+        return dataclasses.replace(good, **changes)
+
+    cases = [
+        ("com has shape", bad(com=np.zeros(2))),
+        (r"feet\['l'\] has shape", bad(feet={"l": np.eye(3), "r": good.feet["r"]})),
+        (r"wrist_rotations\['r'\]", bad(wrist_rotations={"l": np.eye(3), "r": np.eye(4)})),
+        ("every side", bad(elbows={"l": good.elbows["l"]})),
+        ("every side", bad(grippers={"l": 0.0})),
+        ("bad IK targets", bad(wrists={"l": [0.1, 0.2, 0.3], "r": good.wrists["r"]})),
+        ("bad IK targets", bad(pelvis_yaw="north")),
+    ]
+    nan_tg = _targets_at(model, q0)
+    nan_tg.wrists["l"] = np.full(3, np.nan)
+    q_before = ik.q
+    for match, tg in cases:
+        with pytest.raises(TactError, match=match):
+            ik.solve(q0[:7], tg, DT)
+    with pytest.raises(TactError, match="non-finite"):
+        ik.solve(q0[:7], nan_tg, DT)
+    with pytest.raises(TactError, match="non-finite"):
+        ik.solve(np.full(7, np.nan), good, DT)
+    np.testing.assert_array_equal(ik.q, q_before)  # a rejected tick leaves the IK state untouched
+    ik.solve(q0[:7], good, DT)  # and the IK still works
+    assert max(ik.residuals().values()) < 1e-5
+
+
+def test_matches_mink_without_native_lie_kernels(model, monkeypatch):
+    """Without mink's C kernels (as with MINK_DISABLE_NATIVE) both use mink's pure-Python SE3: the same QP."""
+    import mink.configuration
+    import mink.tasks.frame_task
+    import mink.tasks.relative_frame_task
+
+    for module in (mink.configuration, mink.tasks.frame_task, mink.tasks.relative_frame_task):
+        monkeypatch.setattr(module, "_native", None)
+    for name in ("pose", "inverse_multiply", "rminus", "jlog"):
+        monkeypatch.setattr(fast_ik, f"_{name}", getattr(fast_ik, f"_{name}_py"))
+    rng = np.random.default_rng(5)
+    for case in range(3):
+        q, tg = _random_case(model, rng)
+        mink_ik = WholeBodyIK(model, q, gripper_joints=GRIPPERS)
+        fast = FastWholeBodyIK(model, q, gripper_joints=GRIPPERS)
+        for tick in range(2):
+            mink_ik.solve(q[:7], tg, DT)
+            fast.solve(q[:7], tg, DT)
+            _assert_same(mink_ik, fast, f"python kernels, case {case} tick {tick}")
