@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import dataclasses
 
-import mujoco
 import numpy as np
 
 from lerobot_tact.controllers.retargeting import ArmTarget, ArmTargets
@@ -97,6 +96,8 @@ class ReorientOperator:
             offset=rng.normal(0.0, 0.01, size=3),
         )
         self._pushed = False
+        self._last_wrist: dict[str, np.ndarray] = {}
+        self._withdraw_from: dict | None = None
 
     def _box_in_pelvis(self):
         env = self.env
@@ -139,7 +140,7 @@ class ReorientOperator:
             elif t < pl.t_push and not self._pushed:
                 w = touch + _smooth((t - pl.t_contact) / (pl.t_push - pl.t_contact)) * (pushed - touch)
             else:
-                if not hasattr(self, "_withdraw_from") or self._withdraw_from is None:
+                if self._withdraw_from is None:
                     self._withdraw_from = {"t": t}
                 t0 = self._withdraw_from["t"]
                 start = self._withdraw_from.setdefault(s, self._last_wrist.get(s, touch))
@@ -151,9 +152,6 @@ class ReorientOperator:
 
     def act(self, t: float) -> np.ndarray:
         """The human action (26,) at time ``t``: the plan through the inverse retargeting, plus tracker noise."""
-        if t == 0.0 or not hasattr(self, "_last_wrist"):
-            self._last_wrist = {}
-            self._withdraw_from = None
         targets = self.robot_targets(t)
         action = self.env.controller.retargeter.inverse_map(targets)
         noise = np.zeros_like(action)
@@ -182,5 +180,3 @@ def run_episode(env, operator, seed: int, options: dict | None = None, max_steps
             break
     return frames, info
 
-
-del mujoco
