@@ -109,9 +109,14 @@ class WholeBodyController:
         skin: optional ``lerobot_tact.envs.skin.Skin`` giving the patch wrenches for the admittance.
     """
 
-    def __init__(self, sim_model: mujoco.MjModel, ik_model: mujoco.MjModel,
-                 params: WholeBodyControllerParams | None = None, calibration: Calibration | None = None,
-                 skin=None):
+    def __init__(
+        self,
+        sim_model: mujoco.MjModel,
+        ik_model: mujoco.MjModel,
+        params: WholeBodyControllerParams | None = None,
+        calibration: Calibration | None = None,
+        skin=None,
+    ):
         self.params = WholeBodyControllerParams() if params is None else params
         self.sim_model = sim_model
         self.ik_model = ik_model
@@ -120,21 +125,28 @@ class WholeBodyController:
         self.robot_arms = robot_arm_models(ik_model, self.q_stand)
         self.retargeter = Retargeter(self.robot_arms, calibration, mirror=self.params.mirror)
         self.rest_action = self.retargeter.inverse_map(stand_arm_targets(ik_model, self.q_stand))
-        self.ik = WholeBodyIK(ik_model, self.q_stand, self.params.ik,
-                              gripper_joints={s: f"{s}_gripper" for s in SIDES})
+        self.ik = WholeBodyIK(
+            ik_model, self.q_stand, self.params.ik, gripper_joints={s: f"{s}_gripper" for s in SIDES}
+        )
         self.admittance = TactileAdmittance(self.params.admittance)
         self._pos_lag = FirstOrderLag(self.params.lag_tau)
         self._rot_lag = RotationLag(self.params.lag_tau)
         # Actuator i drives sim joint j; map it to the IK model's qpos address of the same joint.
-        self._act_ik_qadr = np.array([
-            ik_model.jnt_qposadr[ik_model.joint(sim_model.joint(sim_model.actuator_trnid[a, 0]).name).id]
-            for a in range(sim_model.nu)
-        ])
+        self._act_ik_qadr = np.array(
+            [
+                ik_model.jnt_qposadr[ik_model.joint(sim_model.joint(sim_model.actuator_trnid[a, 0]).name).id]
+                for a in range(sim_model.nu)
+            ]
+        )
         self._base_qadr = sim_model.jnt_qposadr[sim_model.joint("root").id]
         self._pelvis = sim_model.body("pelvis").id
         self._ft = {
-            s: (sim_model.sensor(f"{s}_ankle_force").adr[0], sim_model.sensor(f"{s}_ankle_torque").adr[0],
-                sim_model.site(f"{s}_ankle_ft").id, sim_model.site(f"{s}_sole").id)
+            s: (
+                sim_model.sensor(f"{s}_ankle_force").adr[0],
+                sim_model.sensor(f"{s}_ankle_torque").adr[0],
+                sim_model.site(f"{s}_ankle_ft").id,
+                sim_model.site(f"{s}_sole").id,
+            )
             for s in SIDES
         }
         self.walking: WalkingController | None = None
@@ -167,8 +179,9 @@ class WholeBodyController:
             # measurement the DCM correction and the stiff position-controlled CoM fought each other and the robot
             # fell backwards as soon as the arms reached forward (measured: fall at 1.5 s vs. stable).
             wp = WalkingControllerParams(mass=float(self.ik_model.body_subtreemass[1]), measured_com_tau=0.0)
-        self.walking = WalkingController(wp, com[2] - min(f[0][2] for f in feet.values()), feet, self.params.dt,
-                                         com_pos=com)
+        self.walking = WalkingController(
+            wp, com[2] - min(f[0][2] for f in feet.values()), feet, self.params.dt, com_pos=com
+        )
         self.admittance.reset()
         self._shifts = {k: np.zeros(3) for k in self._shifts}
         self.set_action(self.rest_action if action is None else action)
@@ -213,7 +226,9 @@ class WholeBodyController:
         if self.skin is not None and self.params.admittance.enabled and self._t >= self._next_admittance:
             self._next_admittance = self._t + self.params.admittance_period
             wrenches = {
-                p: (w.force, w.normal, w.point) for p, w in self.skin.patch_wrenches(data).items() if w.pressure > 0
+                p: (w.force, w.normal, w.point)
+                for p, w in self.skin.patch_wrenches(data).items()
+                if w.pressure > 0
             }
             points = {f"{s}_{k}": data.site(f"{s}_{k}").xpos for s in SIDES for k in ("elbow", "wrist")}
             self._shifts = self.admittance.update(wrenches, self.params.admittance_period, points, R_pel.T)
@@ -256,8 +271,10 @@ class WholeBodyController:
         for i, s in enumerate(SIDES):
             src = self._targets.side(_SIDE_NAME[s])
             sides[_SIDE_NAME[s]] = ArmTarget(
-                elbow=pos[2 * i] + self._shifts[f"{s}_elbow"], wrist=pos[2 * i + 1] + self._shifts[f"{s}_wrist"],
-                wrist_rot=rots[i], gripper_opening=src.gripper_opening,
+                elbow=pos[2 * i] + self._shifts[f"{s}_elbow"],
+                wrist=pos[2 * i + 1] + self._shifts[f"{s}_wrist"],
+                wrist_rot=rots[i],
+                gripper_opening=src.gripper_opening,
             )
         return ArmTargets(**sides)
 

@@ -96,11 +96,18 @@ class WholeBodyIK:
         gripper_joints: side -> gripper joint name (set directly from the opening command).
     """
 
-    def __init__(self, model: mujoco.MjModel, q_init: np.ndarray, params: IKParams | None = None,
-                 gripper_joints: dict[str, str] | None = None):
+    def __init__(
+        self,
+        model: mujoco.MjModel,
+        q_init: np.ndarray,
+        params: IKParams | None = None,
+        gripper_joints: dict[str, str] | None = None,
+    ):
         self.params = IKParams() if params is None else params
         if model.body(1).name != "pelvis":
-            raise TactError(f"the IK model's body 1 must be the robot base 'pelvis', got {model.body(1).name!r}")
+            raise TactError(
+                f"the IK model's body 1 must be the robot base 'pelvis', got {model.body(1).name!r}"
+            )
         if q_init.shape != (model.nq,):
             raise TactError(f"q_init has shape {q_init.shape}, expected ({model.nq},)")
         self.model = model
@@ -108,26 +115,52 @@ class WholeBodyIK:
         p = self.params
         self.com_task = mink.ComTask(cost=p.com_cost)
         self.foot_tasks = {
-            s: mink.FrameTask(f"{s}_sole", "site", position_cost=p.foot_position_cost,
-                              orientation_cost=p.foot_orientation_cost, lm_damping=1.0)
+            s: mink.FrameTask(
+                f"{s}_sole",
+                "site",
+                position_cost=p.foot_position_cost,
+                orientation_cost=p.foot_orientation_cost,
+                lm_damping=1.0,
+            )
             for s in SIDES
         }
-        self.pelvis_task = mink.FrameTask("pelvis", "body", position_cost=0.0,
-                                          orientation_cost=p.pelvis_orientation_cost)
+        self.pelvis_task = mink.FrameTask(
+            "pelvis", "body", position_cost=0.0, orientation_cost=p.pelvis_orientation_cost
+        )
         self.elbow_tasks = {
-            s: mink.RelativeFrameTask(f"{s}_elbow", "site", "pelvis", "body", position_cost=p.elbow_cost,
-                                      orientation_cost=0.0, lm_damping=0.1)
+            s: mink.RelativeFrameTask(
+                f"{s}_elbow",
+                "site",
+                "pelvis",
+                "body",
+                position_cost=p.elbow_cost,
+                orientation_cost=0.0,
+                lm_damping=0.1,
+            )
             for s in SIDES
         }
         self.wrist_tasks = {
-            s: mink.RelativeFrameTask(f"{s}_wrist", "site", "pelvis", "body", position_cost=p.wrist_position_cost,
-                                      orientation_cost=p.wrist_orientation_cost, lm_damping=0.1)
+            s: mink.RelativeFrameTask(
+                f"{s}_wrist",
+                "site",
+                "pelvis",
+                "body",
+                position_cost=p.wrist_position_cost,
+                orientation_cost=p.wrist_orientation_cost,
+                lm_damping=0.1,
+            )
             for s in SIDES
         }
         self.posture_task = mink.PostureTask(model, cost=p.posture_cost)
         self.posture_task.set_target(q_init)
-        self.tasks = [self.com_task, *self.foot_tasks.values(), self.pelvis_task, *self.elbow_tasks.values(),
-                      *self.wrist_tasks.values(), self.posture_task]
+        self.tasks = [
+            self.com_task,
+            *self.foot_tasks.values(),
+            self.pelvis_task,
+            *self.elbow_tasks.values(),
+            *self.wrist_tasks.values(),
+            self.posture_task,
+        ]
         self.limits = [mink.ConfigurationLimit(model)]
         self._joint_qadr = np.arange(7, model.nq)
         self._gripper = {}
@@ -169,13 +202,20 @@ class WholeBodyIK:
             self.foot_tasks[s].set_target(_se3(targets.feet[s]))
             self.elbow_tasks[s].set_target(mink.SE3.from_translation(targets.elbows[s]))
             self.wrist_tasks[s].set_target(
-                mink.SE3.from_rotation_and_translation(mink.SO3.from_matrix(targets.wrist_rotations[s]),
-                                                       targets.wrists[s])
+                mink.SE3.from_rotation_and_translation(
+                    mink.SO3.from_matrix(targets.wrist_rotations[s]), targets.wrists[s]
+                )
             )
         c, s_ = np.cos(targets.pelvis_yaw / 2), np.sin(targets.pelvis_yaw / 2)
         self.pelvis_task.set_target(mink.SE3.from_rotation(mink.SO3(np.array([c, 0.0, 0.0, s_]))))
-        v = mink.solve_ik(self.configuration, self.tasks, dt, self.params.solver, damping=self.params.damping,
-                          limits=self.limits)
+        v = mink.solve_ik(
+            self.configuration,
+            self.tasks,
+            dt,
+            self.params.solver,
+            damping=self.params.damping,
+            limits=self.limits,
+        )
         v[:6] = 0.0  # the base is not actuated: its motion comes from the simulation
         self._last_v = v
         self.configuration.integrate_inplace(v, dt)

@@ -6,8 +6,8 @@ from dataclasses import dataclass, field
 
 from lerobot.configs import FeatureType, PolicyFeature
 from lerobot.envs.configs import EnvConfig
-
 from lerobot_tact.envs.registration import GYM_TASKS, NAMESPACE, register_envs
+
 from lerobot_tact.errors import TactError
 from lerobot_tact.features import (
     ACTION,
@@ -31,7 +31,9 @@ from lerobot_tact.features import (
 class KaleidoBoxEnvConfig(EnvConfig):
     """The Kaleido stand-in humanoid with an e-skin and box tasks (TACT paper)."""
 
-    task: str | None = "KaleidoBoxReorient-v0"  # gym task: KaleidoBoxReorient-v0, KaleidoBoxLift-v0, KaleidoBoxCarry-v0
+    task: str | None = (
+        "KaleidoBoxReorient-v0"  # gym task: KaleidoBoxReorient-v0, KaleidoBoxLift-v0, KaleidoBoxCarry-v0
+    )
     fps: int = 10  # policy rate [Hz] (one env step = 0.1 s of 500 Hz control)
     episode_length: int = 300  # max env steps per episode
     tactile_mode: str = "touch_proximity"  # touch_proximity (326 values) or touch (163)

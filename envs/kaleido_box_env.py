@@ -8,7 +8,6 @@ import os
 import gymnasium as gym
 import mujoco
 import numpy as np
-
 from lerobot_tact.controllers.admittance import AdmittanceParams
 from lerobot_tact.controllers.retargeting import Calibration
 from lerobot_tact.controllers.whole_body_controller import WholeBodyController, WholeBodyControllerParams
@@ -24,6 +23,7 @@ from lerobot_tact.envs.scene import (
 from lerobot_tact.envs.skin import Skin
 from lerobot_tact.envs.skin_layout import default_skin_layout
 from lerobot_tact.envs.tasks import LiftTask, ReorientTask, TaskStatus
+
 from lerobot_tact.errors import TactError
 from lerobot_tact.features import (
     ACTION_DIM,
@@ -58,10 +58,12 @@ CARRY_WALK = (-1.0, 0.0, 0.0)
 CARRY_START_HOLD = 1.5
 """Carry: the walk starts once the box has been held up this long [s]."""
 
-ACTION_LOW = np.array([-0.6, -1.0, -1.0] * 2 + [-1.0] * 6 + [-0.6, -1.0, -1.0] * 2 + [-1.0] * 6 + [0.0, 0.0],
-                      dtype=np.float32)
-ACTION_HIGH = np.array([1.2, 1.0, 1.0] * 2 + [1.0] * 6 + [1.2, 1.0, 1.0] * 2 + [1.0] * 6 + [1.0, 1.0],
-                       dtype=np.float32)
+ACTION_LOW = np.array(
+    [-0.6, -1.0, -1.0] * 2 + [-1.0] * 6 + [-0.6, -1.0, -1.0] * 2 + [-1.0] * 6 + [0.0, 0.0], dtype=np.float32
+)
+ACTION_HIGH = np.array(
+    [1.2, 1.0, 1.0] * 2 + [1.0] * 6 + [1.2, 1.0, 1.0] * 2 + [1.0] * 6 + [1.0, 1.0], dtype=np.float32
+)
 """Action bounds: human elbow/wrist positions relative to the human waist [m], rot6d entries, grip triggers."""
 
 TOUCH_MAX = 50.0
@@ -136,11 +138,20 @@ class KaleidoBoxEnv(gym.Env):
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": round(1 / ENV_DT)}
 
-    def __init__(self, task: str = "reorient", render_mode: str | None = "rgb_array",
-                 tactile_mode: str = "touch_proximity", image_size: tuple[int, int] = IMAGE_SHAPE[:2],
-                 box_position: float | None = None, size_scale: float = 1.0, box_width: float | None = None,
-                 texture: str = "sponge", admittance: bool = True, calibration=None,
-                 render_size: tuple[int, int] = (240, 320)):
+    def __init__(
+        self,
+        task: str = "reorient",
+        render_mode: str | None = "rgb_array",
+        tactile_mode: str = "touch_proximity",
+        image_size: tuple[int, int] = IMAGE_SHAPE[:2],
+        box_position: float | None = None,
+        size_scale: float = 1.0,
+        box_width: float | None = None,
+        texture: str = "sponge",
+        admittance: bool = True,
+        calibration=None,
+        render_size: tuple[int, int] = (240, 320),
+    ):
         if task not in TASK_NAMES:
             raise TactError(f"unknown task {task!r}; valid: {', '.join(TASK_NAMES)}")
         if tactile_mode not in TACTILE_MODES:
@@ -152,20 +163,30 @@ class KaleidoBoxEnv(gym.Env):
         self.tactile_mode = tactile_mode
         self.image_size = tuple(int(v) for v in image_size)
         self.render_size = tuple(int(v) for v in render_size)
-        self._defaults = {"box_position": box_position, "size_scale": size_scale, "box_width": box_width,
-                          "texture": texture, "admittance": admittance, "calibration": calibration}
+        self._defaults = {
+            "box_position": box_position,
+            "size_scale": size_scale,
+            "box_width": box_width,
+            "texture": texture,
+            "admittance": admittance,
+            "calibration": calibration,
+        }
         self._validate_options(self._defaults)
         self.task = LiftTask() if task in ("lift", "carry") else ReorientTask()
-        self.task_description = self.task.description + (" Keep holding it while walking." if task == "carry" else "")
+        self.task_description = self.task.description + (
+            " Keep holding it while walking." if task == "carry" else ""
+        )
         self.layout = default_skin_layout()
         h, w = self.image_size
         n_tac = tactile_dim(tactile_mode)
         tac_high = np.concatenate([np.full(N_CELLS, TOUCH_MAX), np.ones(n_tac - N_CELLS)]).astype(np.float32)
-        self.observation_space = gym.spaces.Dict({
-            ENV_STATE_KEY: gym.spaces.Box(-np.pi, np.pi, (STATE_DIM,), np.float32),
-            ENV_PIXELS_KEY: gym.spaces.Dict({ENV_CAMERA: gym.spaces.Box(0, 255, (h, w, 3), np.uint8)}),
-            ENV_TACTILE_KEY: gym.spaces.Box(np.zeros(n_tac, np.float32), tac_high, (n_tac,), np.float32),
-        })
+        self.observation_space = gym.spaces.Dict(
+            {
+                ENV_STATE_KEY: gym.spaces.Box(-np.pi, np.pi, (STATE_DIM,), np.float32),
+                ENV_PIXELS_KEY: gym.spaces.Dict({ENV_CAMERA: gym.spaces.Box(0, 255, (h, w, 3), np.uint8)}),
+                ENV_TACTILE_KEY: gym.spaces.Box(np.zeros(n_tac, np.float32), tac_high, (n_tac,), np.float32),
+            }
+        )
         self.action_space = gym.spaces.Box(ACTION_LOW, ACTION_HIGH, (ACTION_DIM,), np.float32)
         self.model: mujoco.MjModel | None = None
         self.data: mujoco.MjData | None = None
@@ -215,14 +236,18 @@ class KaleidoBoxEnv(gym.Env):
         """Reset to a standing robot and a box on the table (options: see the class docstring)."""
         super().reset(seed=seed)
         opts = self._resolve_options(options)
-        scene = SceneOptions(box="reorient" if self.task_name == "reorient" else "lift",
-                             box_width=opts["box_width"], size_scale=float(opts["size_scale"]),
-                             texture=opts["texture"])
+        scene = SceneOptions(
+            box="reorient" if self.task_name == "reorient" else "lift",
+            box_width=opts["box_width"],
+            size_scale=float(opts["size_scale"]),
+            texture=opts["texture"],
+        )
         if scene != self._scene or self.model is None:
             self._load_scene(scene)
         params = WholeBodyControllerParams(admittance=AdmittanceParams(enabled=bool(opts["admittance"])))
-        self.controller = WholeBodyController(self.model, robot_only_model(), params, opts["calibration"],
-                                              skin=self.skin)
+        self.controller = WholeBodyController(
+            self.model, robot_only_model(), params, opts["calibration"], skin=self.skin
+        )
         m, d = self.model, self.data
         mujoco.mj_resetDataKeyframe(m, d, m.key(names.KEYFRAME_STAND).id)
         box_adr = m.jnt_qposadr[m.joint(names.BOX_JOINT).id]
@@ -246,7 +271,9 @@ class KaleidoBoxEnv(gym.Env):
             raise TactError("call reset() before step()")
         a = np.asarray(action, dtype=np.float64)
         if a.shape != (ACTION_DIM,):
-            raise ValueError(f"action has shape {a.shape}; expected ({ACTION_DIM},) (see lerobot_tact.features)")
+            raise ValueError(
+                f"action has shape {a.shape}; expected ({ACTION_DIM},) (see lerobot_tact.features)"
+            )
         if not np.all(np.isfinite(a)):
             bad = np.flatnonzero(~np.isfinite(a)).tolist()
             raise ValueError(f"action contains NaN or inf at indices {bad}; all 26 values must be finite")
@@ -336,7 +363,10 @@ class KaleidoBoxEnv(gym.Env):
             [self.model.jnt_qposadr[self.model.joint(j).id] for j in names.ARM_JOINTS]
         )
         self._grip = [
-            (self.model.jnt_qposadr[self.model.joint(j).id], self.model.jnt_range[self.model.joint(j).id].copy())
+            (
+                self.model.jnt_qposadr[self.model.joint(j).id],
+                self.model.jnt_range[self.model.joint(j).id].copy(),
+            )
             for j in names.GRIPPER_JOINTS
         ]
 
@@ -352,7 +382,9 @@ class KaleidoBoxEnv(gym.Env):
         r = self._renderer(self.image_size)
         r.update_scene(d, names.HEAD_CAMERA, scene_option=self._head_option)
         img = r.render().copy()
-        tactile = np.clip(self.skin.read(d, self.tactile_mode), 0.0, self.observation_space[ENV_TACTILE_KEY].high)
+        tactile = np.clip(
+            self.skin.read(d, self.tactile_mode), 0.0, self.observation_space[ENV_TACTILE_KEY].high
+        )
         return {ENV_STATE_KEY: state, ENV_PIXELS_KEY: {ENV_CAMERA: img}, ENV_TACTILE_KEY: tactile}
 
     def _scalar_diagnostics(self) -> dict:

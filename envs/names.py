@@ -16,7 +16,9 @@ HEAD_CAMERA = "head_cam"
 VIEWER_CAMERA = "overview"
 
 LEG_JOINTS = tuple(
-    f"{s}_{j}" for s in SIDES for j in ("hip_yaw", "hip_roll", "hip_pitch", "knee", "ankle_pitch", "ankle_roll")
+    f"{s}_{j}"
+    for s in SIDES
+    for j in ("hip_yaw", "hip_roll", "hip_pitch", "knee", "ankle_pitch", "ankle_roll")
 )
 WAIST_JOINTS = ("waist_yaw", "waist_pitch")
 NECK_JOINTS = ("neck_yaw", "neck_pitch")

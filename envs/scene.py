@@ -11,10 +11,10 @@ import importlib.resources
 
 import mujoco
 import numpy as np
-
 from lerobot_tact.envs import names
 from lerobot_tact.envs.skin import add_skin_to_spec
 from lerobot_tact.envs.skin_layout import SkinLayout, default_skin_layout
+
 from lerobot_tact.errors import TactError
 
 TABLE_HEIGHT = 0.76
@@ -155,48 +155,82 @@ def _add_joint_sensors(spec: mujoco.MjSpec) -> None:
 
 
 def _add_world(spec: mujoco.MjSpec, opts: SceneOptions) -> None:
-    spec.worldbody.add_light(name="sun", pos=[0.5, 0, 3.0], dir=[0, 0, -1], diffuse=[0.8, 0.8, 0.8],
-                             castshadow=False)
-    spec.worldbody.add_light(name="fill", pos=[2.0, 1.5, 2.5], dir=[-0.6, -0.4, -0.7],
-                             diffuse=[0.35, 0.35, 0.35], castshadow=False)
-    grid = spec.add_texture(name="grid", type=mujoco.mjtTexture.mjTEXTURE_2D,
-                            builtin=mujoco.mjtBuiltin.mjBUILTIN_CHECKER, width=256, height=256,
-                            rgb1=[0.32, 0.34, 0.38], rgb2=[0.26, 0.28, 0.31])
+    spec.worldbody.add_light(
+        name="sun", pos=[0.5, 0, 3.0], dir=[0, 0, -1], diffuse=[0.8, 0.8, 0.8], castshadow=False
+    )
+    spec.worldbody.add_light(
+        name="fill", pos=[2.0, 1.5, 2.5], dir=[-0.6, -0.4, -0.7], diffuse=[0.35, 0.35, 0.35], castshadow=False
+    )
+    grid = spec.add_texture(
+        name="grid",
+        type=mujoco.mjtTexture.mjTEXTURE_2D,
+        builtin=mujoco.mjtBuiltin.mjBUILTIN_CHECKER,
+        width=256,
+        height=256,
+        rgb1=[0.32, 0.34, 0.38],
+        rgb2=[0.26, 0.28, 0.31],
+    )
     del grid
     spec.add_material(name="floor", textures=["", "grid"], texrepeat=[8, 8], reflectance=0.0)
-    floor = spec.worldbody.add_geom(name=names.FLOOR_GEOM, type=mujoco.mjtGeom.mjGEOM_PLANE,
-                                    size=[6, 6, 0.05], material="floor")
+    floor = spec.worldbody.add_geom(
+        name=names.FLOOR_GEOM, type=mujoco.mjtGeom.mjGEOM_PLANE, size=[6, 6, 0.05], material="floor"
+    )
     floor.contype, floor.conaffinity, floor.group = 1, 3, names.WORLD_GEOM_GROUP
 
     depth, width = TABLE_SIZE
     table = spec.worldbody.add_body(name=names.TABLE_BODY, pos=[TABLE_NEAR_EDGE_X + depth / 2, 0, 0])
-    top = table.add_geom(name=names.TABLE_GEOM, type=mujoco.mjtGeom.mjGEOM_BOX,
-                         size=[depth / 2, width / 2, 0.02], pos=[0, 0, TABLE_HEIGHT - 0.02],
-                         rgba=[0.55, 0.42, 0.30, 1])
+    top = table.add_geom(
+        name=names.TABLE_GEOM,
+        type=mujoco.mjtGeom.mjGEOM_BOX,
+        size=[depth / 2, width / 2, 0.02],
+        pos=[0, 0, TABLE_HEIGHT - 0.02],
+        rgba=[0.55, 0.42, 0.30, 1],
+    )
     top.contype, top.conaffinity, top.group = 1, 3, names.WORLD_GEOM_GROUP
     for k, (dx, dy) in enumerate([(1, 1), (1, -1), (-1, 1), (-1, -1)]):
-        leg = table.add_geom(name=f"table_leg{k}", type=mujoco.mjtGeom.mjGEOM_BOX,
-                             size=[0.025, 0.025, (TABLE_HEIGHT - 0.04) / 2],
-                             pos=[dx * (depth / 2 - 0.05), dy * (width / 2 - 0.05), (TABLE_HEIGHT - 0.04) / 2],
-                             rgba=[0.45, 0.34, 0.24, 1])
+        leg = table.add_geom(
+            name=f"table_leg{k}",
+            type=mujoco.mjtGeom.mjGEOM_BOX,
+            size=[0.025, 0.025, (TABLE_HEIGHT - 0.04) / 2],
+            pos=[dx * (depth / 2 - 0.05), dy * (width / 2 - 0.05), (TABLE_HEIGHT - 0.04) / 2],
+            rgba=[0.45, 0.34, 0.24, 1],
+        )
         leg.contype, leg.conaffinity, leg.group = 1, 3, names.WORLD_GEOM_GROUP
 
     rgb1, rgb2 = _TEXTURE_RGB[opts.texture]
-    builtin = mujoco.mjtBuiltin.mjBUILTIN_FLAT if opts.texture == "sponge" else mujoco.mjtBuiltin.mjBUILTIN_CHECKER
-    tex = spec.add_texture(name="box_tex", type=mujoco.mjtTexture.mjTEXTURE_CUBE, builtin=builtin,
-                           width=64, height=64, rgb1=list(rgb1), rgb2=list(rgb2))
+    builtin = (
+        mujoco.mjtBuiltin.mjBUILTIN_FLAT if opts.texture == "sponge" else mujoco.mjtBuiltin.mjBUILTIN_CHECKER
+    )
+    tex = spec.add_texture(
+        name="box_tex",
+        type=mujoco.mjtTexture.mjTEXTURE_CUBE,
+        builtin=builtin,
+        width=64,
+        height=64,
+        rgb1=list(rgb1),
+        rgb2=list(rgb2),
+    )
     if opts.texture == "sponge":
         tex.mark = mujoco.mjtMark.mjMARK_RANDOM
         tex.random = 0.35
         tex.markrgb = list(rgb2)
-    spec.add_material(name="box", textures=["", "box_tex"], texrepeat=[1, 1] if opts.texture == "sponge" else [3, 3])
+    spec.add_material(
+        name="box", textures=["", "box_tex"], texrepeat=[1, 1] if opts.texture == "sponge" else [3, 3]
+    )
 
     sx, sy, sz = opts.box_size
     box = spec.worldbody.add_body(name=names.BOX_BODY, pos=[BOX_X, 0.0, TABLE_HEIGHT + sz / 2])
     box.add_freejoint(name=names.BOX_JOINT)
-    g = box.add_geom(name=names.BOX_GEOM, type=mujoco.mjtGeom.mjGEOM_BOX, size=[sx / 2, sy / 2, sz / 2],
-                     mass=opts.box_mass, material="box", friction=[0.9, 0.02, 0.001],
-                     solref=list(SPONGE_SOLREF), solimp=list(SPONGE_SOLIMP))
+    g = box.add_geom(
+        name=names.BOX_GEOM,
+        type=mujoco.mjtGeom.mjGEOM_BOX,
+        size=[sx / 2, sy / 2, sz / 2],
+        mass=opts.box_mass,
+        material="box",
+        friction=[0.9, 0.02, 0.001],
+        solref=list(SPONGE_SOLREF),
+        solimp=list(SPONGE_SOLIMP),
+    )
     g.contype, g.conaffinity, g.group = 1, 3, names.WORLD_GEOM_GROUP
 
     cam = spec.worldbody.add_camera(name=names.VIEWER_CAMERA, pos=[2.3, -1.6, 1.8])
@@ -205,8 +239,9 @@ def _add_world(spec: mujoco.MjSpec, opts: SceneOptions) -> None:
     cam.fovy = 45
 
 
-def build_spec(opts: SceneOptions | None = None, layout: SkinLayout | None = None, skin: bool = True,
-               world: bool = True) -> mujoco.MjSpec:
+def build_spec(
+    opts: SceneOptions | None = None, layout: SkinLayout | None = None, skin: bool = True, world: bool = True
+) -> mujoco.MjSpec:
     """The scene as an MjSpec (robot, skin, joint sensors, and optionally floor/table/box).
 
     Args:
@@ -226,7 +261,7 @@ def build_spec(opts: SceneOptions | None = None, layout: SkinLayout | None = Non
 
 
 def stand_qpos(model: mujoco.MjModel) -> np.ndarray:
-    """qpos of the ``stand`` posture with the soles flat on the floor (box and base placed from qpos0)."""
+    """Qpos of the ``stand`` posture with the soles flat on the floor (box and base placed from qpos0)."""
     data = mujoco.MjData(model)
     q = model.qpos0.copy()
     for j, v in stand_joint_targets().items():

@@ -21,10 +21,10 @@ import dataclasses
 
 import mujoco
 import numpy as np
-from scipy.spatial import Delaunay
-
 from lerobot_tact.envs import names
 from lerobot_tact.envs.skin_layout import SkinLayout
+from scipy.spatial import Delaunay
+
 from lerobot_tact.errors import TactError
 from lerobot_tact.features import TACTILE_MODES
 
@@ -70,7 +70,9 @@ def add_skin_to_spec(spec: mujoco.MjSpec, layout: SkinLayout) -> None:
     for i, name in enumerate(layout.cell_names):
         body = spec.body(layout.bodies[i])
         if body is None:
-            raise TactError(f"skin cell {name!r} needs body {layout.bodies[i]!r}, which the model does not have")
+            raise TactError(
+                f"skin cell {name!r} needs body {layout.bodies[i]!r}, which the model does not have"
+            )
         site = body.add_site()
         site.name = f"cell_{name}"
         site.type = mujoco.mjtGeom.mjGEOM_CYLINDER
@@ -147,8 +149,10 @@ class Skin:
             sid = model.sensor(f"tactile_{patch}").id
             cells = np.flatnonzero(layout.patch_ids == p)
             if model.sensor_dim[sid] != 3 * len(cells):
-                raise TactError(f"tactile sensor of {patch!r} has {model.sensor_dim[sid]} values, "
-                                f"expected {3 * len(cells)}")
+                raise TactError(
+                    f"tactile sensor of {patch!r} has {model.sensor_dim[sid]} values, "
+                    f"expected {3 * len(cells)}"
+                )
             self._tactile_slices.append((cells, model.sensor_adr[sid]))
         self._touch = np.zeros(n)
         self._prox = np.zeros(n)
@@ -156,7 +160,9 @@ class Skin:
         # Contact attribution: which geoms belong to skin-bearing bodies, and their cells.
         robot_geom = model.geom_group == names.ROBOT_GEOM_GROUP
         self._is_robot_geom = robot_geom
-        self._skin_body_cells = {int(b): np.flatnonzero(self._body_ids == b) for b in np.unique(self._body_ids)}
+        self._skin_body_cells = {
+            int(b): np.flatnonzero(self._body_ids == b) for b in np.unique(self._body_ids)
+        }
         self._geom_skin_body = np.full(model.ngeom, -1)
         for g in range(model.ngeom):
             b = int(model.geom_bodyid[g])

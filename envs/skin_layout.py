@@ -51,8 +51,10 @@ class CylinderLattice:
 
     def __post_init__(self):
         if self.radius <= 0 or self.cols < 3 or self.rows < 2:
-            raise TactError(f"bad cylinder lattice on {self.body!r}: radius={self.radius}, cols={self.cols}, "
-                            f"rows={self.rows}; need radius > 0, cols >= 3, rows >= 2")
+            raise TactError(
+                f"bad cylinder lattice on {self.body!r}: radius={self.radius}, cols={self.cols}, "
+                f"rows={self.rows}; need radius > 0, cols >= 3, rows >= 2"
+            )
         if sum(n for _, n in self.patches) != self.rows:
             raise TactError(f"patch rows {self.patches} on {self.body!r} do not add up to rows={self.rows}")
 
@@ -88,8 +90,10 @@ class PlaneLattice:
 
     def __post_init__(self):
         if self.pitch <= 0 or self.cols < 2 or self.rows < 2:
-            raise TactError(f"bad plane lattice {self.patch!r}: pitch={self.pitch}, cols={self.cols}, "
-                            f"rows={self.rows}; need pitch > 0, cols >= 2, rows >= 2")
+            raise TactError(
+                f"bad plane lattice {self.patch!r}: pitch={self.pitch}, cols={self.cols}, "
+                f"rows={self.rows}; need pitch > 0, cols >= 2, rows >= 2"
+            )
         if abs(float(np.dot(self.normal, self.col_axis))) > 1e-9:
             raise TactError(f"plane lattice {self.patch!r}: col_axis must be orthogonal to normal")
 
@@ -221,18 +225,40 @@ def _plane_cells(lat: PlaneLattice):
 def _limb_lattices(side: str) -> list[CylinderLattice]:
     mirror = side == "r"
     return [
-        CylinderLattice(f"{side}_upper_arm", 0.05, 5, 5, -0.03,
-                        ((f"{side}_upper_arm_a", 3), (f"{side}_upper_arm_b", 2)), mirror=mirror),
-        CylinderLattice(f"{side}_forearm", 0.045, 6, 4, -0.03,
-                        ((f"{side}_forearm_a", 2), (f"{side}_forearm_b", 2)), mirror=mirror),
+        CylinderLattice(
+            f"{side}_upper_arm",
+            0.05,
+            5,
+            5,
+            -0.03,
+            ((f"{side}_upper_arm_a", 3), (f"{side}_upper_arm_b", 2)),
+            mirror=mirror,
+        ),
+        CylinderLattice(
+            f"{side}_forearm",
+            0.045,
+            6,
+            4,
+            -0.03,
+            ((f"{side}_forearm_a", 2), (f"{side}_forearm_b", 2)),
+            mirror=mirror,
+        ),
         CylinderLattice(f"{side}_wrist", 0.04, 5, 2, -0.02, ((f"{side}_wrist", 2),), mirror=mirror),
     ]
 
 
 def default_lattices() -> list[CylinderLattice | PlaneLattice]:
     """The Kaleido stand-in's skin: 163 cells in 11 patches."""
-    chest = PlaneLattice("torso", "chest", origin=(0.12, 0.0, 0.33), normal=(1.0, 0.0, 0.0),
-                         col_axis=(0.0, 1.0, 0.0), pitch=0.038, cols=9, rows=5)
+    chest = PlaneLattice(
+        "torso",
+        "chest",
+        origin=(0.12, 0.0, 0.33),
+        normal=(1.0, 0.0, 0.0),
+        col_axis=(0.0, 1.0, 0.0),
+        pitch=0.038,
+        cols=9,
+        rows=5,
+    )
     return [chest, *_limb_lattices("l"), *_limb_lattices("r")]
 
 

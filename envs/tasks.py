@@ -10,7 +10,6 @@ import dataclasses
 
 import mujoco
 import numpy as np
-
 from lerobot_tact.envs import names
 from lerobot_tact.envs.scene import TABLE_HEIGHT, TABLE_NEAR_EDGE_X, TABLE_SIZE
 
@@ -128,8 +127,13 @@ class ReorientTask:
         resting = abs(s["lowest"] - TABLE_HEIGHT) < ON_TABLE_TOLERANCE
         still = s["lin_speed"] < STILL_LINEAR_SPEED and s["ang_speed"] < STILL_ANGULAR_SPEED
         success = (not fall) and s["tilt"] >= REORIENT_SUCCESS_TILT and resting and still and on_table
-        reason = "fall" if fall else "box_off_table" if not on_table else (
-            "lifted_clear" if self._clear_time > LIFTED_CLEAR_TIME else "")
+        reason = (
+            "fall"
+            if fall
+            else "box_off_table"
+            if not on_table
+            else ("lifted_clear" if self._clear_time > LIFTED_CLEAR_TIME else "")
+        )
         flags = {"box_tilt": float(np.rad2deg(s["tilt"])), "box_on_table": on_table, "fall": fall}
         rewards = {
             "reward_tilt": 0.1 * min(s["tilt"] / (np.pi / 2), 1.0),
@@ -164,8 +168,14 @@ class LiftTask:
         dropped = s["centre"][2] < TABLE_HEIGHT - 0.05 or (not over_table(s["centre"]) and s["lowest"] < 0.5)
         success = self._held_time >= LIFT_HOLD_TIME and not crushed and not fall
         reason = "fall" if fall else "crushed" if crushed else "dropped" if dropped else ""
-        flags = {"box_height": float(s["lowest"] - TABLE_HEIGHT), "squeeze_force": squeeze, "dropped": dropped,
-                 "crushed": crushed, "fall": fall, "box_tilt": float(np.rad2deg(s["tilt"]))}
+        flags = {
+            "box_height": float(s["lowest"] - TABLE_HEIGHT),
+            "squeeze_force": squeeze,
+            "dropped": dropped,
+            "crushed": crushed,
+            "fall": fall,
+            "box_tilt": float(np.rad2deg(s["tilt"])),
+        }
         rewards = {
             "reward_height": 0.1 * float(np.clip((s["lowest"] - TABLE_HEIGHT) / LIFT_HEIGHT, 0.0, 1.0)),
             "reward_success": 1.0 if success else 0.0,

@@ -43,9 +43,13 @@ ARM_JOINT_NAMES = (
     "wrist_roll",
 )
 
-STATE_NAMES = tuple(f"l_{j}" for j in ARM_JOINT_NAMES) + tuple(f"r_{j}" for j in ARM_JOINT_NAMES) + (
-    "l_gripper",
-    "r_gripper",
+STATE_NAMES = (
+    tuple(f"l_{j}" for j in ARM_JOINT_NAMES)
+    + tuple(f"r_{j}" for j in ARM_JOINT_NAMES)
+    + (
+        "l_gripper",
+        "r_gripper",
+    )
 )
 
 

@@ -42,14 +42,22 @@ EPISODES_META = "tact_episodes.jsonl"
 SKIN_LAYOUT_FILE = "skin_layout.json"
 
 
-def dataset_features(tactile_mode: str = "touch_proximity", image_shape=(96, 128, 3), video: bool = True) -> dict:
+def dataset_features(
+    tactile_mode: str = "touch_proximity", image_shape=(96, 128, 3), video: bool = True
+) -> dict:
     """LeRobotDataset features of a recording, with ``names`` so each column is self-describing."""
     return {
         OBS_STATE: {"dtype": "float32", "shape": (STATE_DIM,), "names": list(STATE_NAMES)},
-        OBS_TACTILE: {"dtype": "float32", "shape": (tactile_dim(tactile_mode),),
-                      "names": list(tactile_names(tactile_mode))},
-        OBS_IMAGE_HEAD: {"dtype": "video" if video else "image", "shape": tuple(image_shape),
-                         "names": ["height", "width", "channels"]},
+        OBS_TACTILE: {
+            "dtype": "float32",
+            "shape": (tactile_dim(tactile_mode),),
+            "names": list(tactile_names(tactile_mode)),
+        },
+        OBS_IMAGE_HEAD: {
+            "dtype": "video" if video else "image",
+            "shape": tuple(image_shape),
+            "names": ["height", "width", "channels"],
+        },
         ACTION: {"dtype": "float32", "shape": (ACTION_DIM,), "names": list(ACTION_NAMES)},
     }
 
@@ -88,10 +96,21 @@ def frame_from_obs(obs: dict, action: np.ndarray, task: str) -> dict:
     }
 
 
-def record(task: str, positions: list[float], episodes_per_position: int, repo_id: str, root: str | None,
-           keep_failures: bool = False, seed: int = 0, max_steps: int = 150, video: bool = True,
-           tactile_mode: str = "touch_proximity", env_kwargs: dict | None = None, progress: bool = True,
-           max_attempts_factor: int = 3) -> RecordSummary:
+def record(
+    task: str,
+    positions: list[float],
+    episodes_per_position: int,
+    repo_id: str,
+    root: str | None,
+    keep_failures: bool = False,
+    seed: int = 0,
+    max_steps: int = 150,
+    video: bool = True,
+    tactile_mode: str = "touch_proximity",
+    env_kwargs: dict | None = None,
+    progress: bool = True,
+    max_attempts_factor: int = 3,
+) -> RecordSummary:
     """Record scripted demonstrations (see the module docstring).
 
     Args:
@@ -137,8 +156,9 @@ def record(task: str, positions: list[float], episodes_per_position: int, repo_i
             raise TactError(f"{root_path} exists but is not a LeRobotDataset; choose another --root")
         if root_path.exists():
             root_path.rmdir()
-        ds = LeRobotDataset.create(repo_id, FPS, features, root=root_path, robot_type="kaleido_standin",
-                                   use_videos=video)
+        ds = LeRobotDataset.create(
+            repo_id, FPS, features, root=root_path, robot_type="kaleido_standin", use_videos=video
+        )
     meta_path = root_path / "meta" / EPISODES_META
     (root_path / "meta" / SKIN_LAYOUT_FILE).write_text(json.dumps(base.layout.to_dict()))
     done = _read_meta(root_path)
@@ -146,13 +166,17 @@ def record(task: str, positions: list[float], episodes_per_position: int, repo_i
     done = [e for e in done if e["episode_index"] < ds.meta.total_episodes]
     summary = RecordSummary()
     t0 = time.time()
-    todo = sum(max(0, episodes_per_position - sum(1 for e in done if np.isclose(e["box_position"], p)))
-               for p in positions)
+    todo = sum(
+        max(0, episodes_per_position - sum(1 for e in done if np.isclose(e["box_position"], p)))
+        for p in positions
+    )
     bar = tqdm(total=todo, desc="record", disable=not progress)
     try:
         for pi, p in enumerate(positions):
             have = [e for e in done if np.isclose(e["box_position"], p)]
-            tried = {e["operator_seed"] for e in have} | {e["operator_seed"] for e in done if e.get("rejected")}
+            tried = {e["operator_seed"] for e in have} | {
+                e["operator_seed"] for e in done if e.get("rejected")
+            }
             k = 0
             stats = summary.per_position.setdefault(f"{p:+.2f}", {"kept": 0, "rejected": 0})
             while len(have) < episodes_per_position and k < max_attempts_factor * episodes_per_position:
@@ -176,10 +200,15 @@ def record(task: str, positions: list[float], episodes_per_position: int, repo_i
                     for fr in frames:
                         ds.add_frame(fr)
                     ds.save_episode()
-                    entry = {"episode_index": ds.meta.total_episodes - 1, "box_position": float(p),
-                             **{k2: v for k2, v in base.episode_options.items() if k2 != "box_position"},
-                             "operator_seed": op_seed, "steps": len(frames), "success": ok,
-                             "failure_reason": info.get("failure_reason", "")}
+                    entry = {
+                        "episode_index": ds.meta.total_episodes - 1,
+                        "box_position": float(p),
+                        **{k2: v for k2, v in base.episode_options.items() if k2 != "box_position"},
+                        "operator_seed": op_seed,
+                        "steps": len(frames),
+                        "success": ok,
+                        "failure_reason": info.get("failure_reason", ""),
+                    }
                     with meta_path.open("a") as f:
                         f.write(json.dumps(entry) + "\n")
                     have.append(entry)

@@ -9,14 +9,18 @@ def _floats(text: str) -> list[float]:
     try:
         return [float(v) for v in text.split(",") if v.strip()]
     except ValueError:
-        raise argparse.ArgumentTypeError(f"positions must be comma-separated numbers [m], got {text!r}") from None
+        raise argparse.ArgumentTypeError(
+            f"positions must be comma-separated numbers [m], got {text!r}"
+        ) from None
 
 
 def add_parser(subparsers) -> argparse.ArgumentParser:
     """Add the ``record`` subcommand."""
     p = subparsers.add_parser("record", help="record scripted demonstrations into a LeRobotDataset")
     p.add_argument("--task", default="KaleidoBoxReorient-v0", help="gym task id")
-    p.add_argument("--positions", type=_floats, default=[-0.1, 0.0, 0.1], help="box positions p [m], e.g. -0.1,0,0.1")
+    p.add_argument(
+        "--positions", type=_floats, default=[-0.1, 0.0, 0.1], help="box positions p [m], e.g. -0.1,0,0.1"
+    )
     p.add_argument("--episodes-per-position", type=int, default=10, help="demonstrations kept per position")
     p.add_argument("--repo-id", required=True, help="dataset repo id, e.g. local/kaleido_box_reorient")
     p.add_argument("--root", default=None, help="dataset folder (default: $HF_LEROBOT_HOME/<repo-id>)")
@@ -33,11 +37,22 @@ def run(args) -> int:
     """Record, print a summary, optionally push."""
     from lerobot_tact.recording import record
 
-    s = record(args.task, args.positions, args.episodes_per_position, args.repo_id, args.root,
-               keep_failures=args.keep_failures, seed=args.seed, max_steps=args.max_steps,
-               video=not args.no_video, tactile_mode=args.tactile_mode)
-    print(f"kept {s.kept}, rejected {s.rejected}, operator success {100 * s.success_rate:.0f}% "
-          f"of {s.attempts} attempts, {s.seconds:.0f} s; per position: {s.per_position}")
+    s = record(
+        args.task,
+        args.positions,
+        args.episodes_per_position,
+        args.repo_id,
+        args.root,
+        keep_failures=args.keep_failures,
+        seed=args.seed,
+        max_steps=args.max_steps,
+        video=not args.no_video,
+        tactile_mode=args.tactile_mode,
+    )
+    print(
+        f"kept {s.kept}, rejected {s.rejected}, operator success {100 * s.success_rate:.0f}% "
+        f"of {s.attempts} attempts, {s.seconds:.0f} s; per position: {s.per_position}"
+    )
     if args.push_to_hub:
         from lerobot.datasets.lerobot_dataset import LeRobotDataset
 

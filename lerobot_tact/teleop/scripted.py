@@ -30,7 +30,9 @@ def _smooth(u: float) -> float:
     return u * u * (3.0 - 2.0 * u)
 
 
-def elbow_position(shoulder: np.ndarray, wrist: np.ndarray, upper: float, fore: float, side: str) -> np.ndarray:
+def elbow_position(
+    shoulder: np.ndarray, wrist: np.ndarray, upper: float, fore: float, side: str
+) -> np.ndarray:
     """Elbow on the two-sphere circle between shoulder and wrist, dropped down and out (a natural arm pose)."""
     d = wrist - shoulder
     dist = float(np.clip(np.linalg.norm(d), 1e-6, upper + fore - 1e-4))
@@ -179,4 +181,3 @@ def run_episode(env, operator, seed: int, options: dict | None = None, max_steps
         if term or trunc:
             break
     return frames, info
-

@@ -1,7 +1,6 @@
 import mujoco
 import numpy as np
 import pytest
-
 from lerobot_tact.envs.scene import build_spec
 
 

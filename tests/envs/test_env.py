@@ -3,10 +3,10 @@
 import gymnasium as gym
 import numpy as np
 import pytest
-
-import lerobot_tact  # noqa: F401  (registers the gym ids)
 from lerobot_tact.envs.kaleido_box_config import KaleidoBoxEnvConfig
 from lerobot_tact.envs.kaleido_box_env import KaleidoBoxEnv
+
+import lerobot_tact  # noqa: F401  (registers the gym ids)
 from lerobot_tact.errors import TactError
 
 

@@ -12,8 +12,17 @@ from lerobot_tact.recording import EPISODES_META, SKIN_LAYOUT_FILE, record
 @pytest.fixture(scope="module")
 def recorded(tmp_path_factory):
     root = tmp_path_factory.mktemp("ds") / "demo"
-    s = record("KaleidoBoxReorient-v0", [0.0], 2, "local/test_rec", str(root), keep_failures=True, max_steps=12,
-               video=False, progress=False)
+    s = record(
+        "KaleidoBoxReorient-v0",
+        [0.0],
+        2,
+        "local/test_rec",
+        str(root),
+        keep_failures=True,
+        max_steps=12,
+        video=False,
+        progress=False,
+    )
     return root, s
 
 
@@ -53,8 +62,17 @@ def test_recorded_actions_replay_identically(recorded):
 
 def test_resume_fills_up_without_duplicates(recorded):
     root, _ = recorded
-    s = record("KaleidoBoxReorient-v0", [0.0], 3, "local/test_rec", str(root), keep_failures=True, max_steps=12,
-               video=False, progress=False)
+    s = record(
+        "KaleidoBoxReorient-v0",
+        [0.0],
+        3,
+        "local/test_rec",
+        str(root),
+        keep_failures=True,
+        max_steps=12,
+        video=False,
+        progress=False,
+    )
     assert s.kept == 1
     meta = [json.loads(line) for line in (root / "meta" / EPISODES_META).read_text().splitlines()]
     assert [m["episode_index"] for m in meta] == [0, 1, 2]
