@@ -170,6 +170,9 @@ def is_rotation(R: ArrayLike, atol: float = 1e-6) -> bool:
 def slerp(R0: ArrayLike, R1: ArrayLike, w: ArrayLike) -> np.ndarray:
     """Geodesic interpolation ``R0 exp(w log(R0^T R1))`` between rotations.
 
+    Closed-form (Rodrigues) log and exp; relative rotations within ``_NEAR_PI`` of pi, where the axis is
+    ill-conditioned in the skew part, go through scipy's quaternion route instead.
+
     Args:
         R0: (..., 3, 3) start rotations (``w = 0``).
         R1: (..., 3, 3) end rotations (``w = 1``), broadcastable with ``R0``.
@@ -183,11 +186,38 @@ def slerp(R0: ArrayLike, R1: ArrayLike, w: ArrayLike) -> np.ndarray:
     _check_trailing(R0, (3, 3), "R0")
     _check_trailing(R1, (3, 3), "R1")
     rel = np.swapaxes(R0, -1, -2) @ R1
-    batch = rel.shape[:-2]
-    rotvec = Rotation.from_matrix(rel.reshape(-1, 3, 3)).as_rotvec().reshape(batch + (3,))
-    rotvec = rotvec * np.asarray(w, dtype=float)[..., None]
-    step = Rotation.from_rotvec(rotvec.reshape(-1, 3)).as_matrix().reshape(rotvec.shape[:-1] + (3, 3))
-    return R0 @ step
+    rotvec = _log_so3(rel) * np.asarray(w, dtype=float)[..., None]
+    return R0 @ _exp_so3(rotvec)
+
+
+_NEAR_PI = 1e-3
+"""Angle margin to pi [rad] under which :func:`slerp` uses scipy's log."""
+
+
+def _log_so3(R: np.ndarray) -> np.ndarray:
+    """(..., 3, 3) rotations -> (..., 3) rotation vectors."""
+    v = 0.5 * np.stack([R[..., 2, 1] - R[..., 1, 2], R[..., 0, 2] - R[..., 2, 0], R[..., 1, 0] - R[..., 0, 1]], -1)
+    theta = np.arccos(np.clip((np.trace(R, axis1=-2, axis2=-1) - 1.0) / 2.0, -1.0, 1.0))
+    sin = np.sin(theta)
+    scale = np.where(theta < 1e-8, 1.0, theta / np.where(sin > 1e-12, sin, 1.0))
+    out = v * scale[..., None]
+    near_pi = theta > np.pi - _NEAR_PI
+    if np.any(near_pi):
+        out[near_pi] = Rotation.from_matrix(R[near_pi]).as_rotvec()
+    return out
+
+
+def _exp_so3(rotvec: np.ndarray) -> np.ndarray:
+    """(..., 3) rotation vectors -> (..., 3, 3) rotations (Rodrigues)."""
+    theta = np.linalg.norm(rotvec, axis=-1)
+    small = theta < 1e-8
+    safe = np.where(small, 1.0, theta)
+    a = np.where(small, 1.0 - theta**2 / 6.0, np.sin(theta) / safe)
+    b = np.where(small, 0.5 - theta**2 / 24.0, (1.0 - np.cos(theta)) / safe**2)
+    x, y, z = rotvec[..., 0], rotvec[..., 1], rotvec[..., 2]
+    zero = np.zeros_like(x)
+    K = np.stack([np.stack([zero, -z, y], -1), np.stack([z, zero, -x], -1), np.stack([-y, x, zero], -1)], -2)
+    return np.eye(3) + a[..., None, None] * K + b[..., None, None] * (K @ K)
 
 
 def _check_trailing(x: np.ndarray, shape: tuple[int, ...], name: str) -> None:

@@ -23,10 +23,13 @@ from .admittance import AdmittanceParams, TactileAdmittance
 from .lag_filter import FirstOrderLag, RotationLag
 from .retargeting import ArmModel, ArmTarget, ArmTargets, Calibration, Retargeter
 from .walking_controller import WalkingController, WalkingControllerParams
+from .fast_ik import FastWholeBodyIK
 from .whole_body_ik import IKParams, IKTargets, WholeBodyIK
 
 SIDES = ("l", "r")
 _SIDE_NAME = {"l": "left", "r": "right"}
+
+IK_BACKENDS = {"fast": FastWholeBodyIK, "mink": WholeBodyIK}
 
 WRIST_FRAME_OFFSET = np.array([[0.0, 0.0, -1.0], [0.0, 1.0, 0.0], [1.0, 0.0, 0.0]])
 """Rotation from the human wrist-tracker convention (x along the forearm, pointing away from the elbow) to the
@@ -45,6 +48,9 @@ class WholeBodyControllerParams:
         ik: IK task weights.
         walking: walking controller parameters (default: BWC's, robot mass from the model, measured_com_tau 0).
         mirror: left-right inversion in the retargeting (the paper used it).
+        ik_backend: ``"fast"`` (:class:`~lerobot_tact.controllers.fast_ik.FastWholeBodyIK`, the same QP as mink's,
+            assembled from MuJoCo Jacobians, ~3x faster; tested equal to mink to 1e-12) or ``"mink"``
+            (:class:`~lerobot_tact.controllers.whole_body_ik.WholeBodyIK`, mink's tasks and limits).
     """
 
     dt: float = 0.002
@@ -54,8 +60,11 @@ class WholeBodyControllerParams:
     ik: IKParams = dataclasses.field(default_factory=IKParams)
     walking: WalkingControllerParams | None = None
     mirror: bool = True
+    ik_backend: str = "fast"
 
     def __post_init__(self):
+        if self.ik_backend not in IK_BACKENDS:
+            raise TactError(f"ik_backend must be one of {sorted(IK_BACKENDS)}, got {self.ik_backend!r}")
         if self.dt <= 0:
             raise TactError(f"dt must be > 0 [s], got {self.dt}")
         if self.admittance_period < self.dt:
@@ -125,7 +134,7 @@ class WholeBodyController:
         self.robot_arms = robot_arm_models(ik_model, self.q_stand)
         self.retargeter = Retargeter(self.robot_arms, calibration, mirror=self.params.mirror)
         self.rest_action = self.retargeter.inverse_map(stand_arm_targets(ik_model, self.q_stand))
-        self.ik = WholeBodyIK(
+        self.ik = IK_BACKENDS[self.params.ik_backend](
             ik_model, self.q_stand, self.params.ik, gripper_joints={s: f"{s}_gripper" for s in SIDES}
         )
         self.admittance = TactileAdmittance(self.params.admittance)
@@ -301,5 +310,7 @@ class WholeBodyController:
         R_sole = data.site_xmat[sole_site].reshape(3, 3)
         f_w, tau_w = R_ft @ f, R_ft @ tau
         r = data.site_xpos[ft_site] - data.site_xpos[sole_site]
-        tau_sole_w = tau_w + np.cross(r, f_w)
+        tau_sole_w = tau_w + np.array(
+            [r[1] * f_w[2] - r[2] * f_w[1], r[2] * f_w[0] - r[0] * f_w[2], r[0] * f_w[1] - r[1] * f_w[0]]
+        )
         return np.concatenate([R_sole.T @ f_w, R_sole.T @ tau_sole_w])

@@ -47,6 +47,7 @@ class KaleidoBoxEnvConfig(EnvConfig):
     calibration: str | None = None  # operator calibration JSON (None: HRC defaults)
     render_width: int = 320  # video frame width [px]
     render_height: int = 240  # video frame height [px]
+    ik_backend: str = "fast"  # whole-body IK: fast (mink's QP from MuJoCo Jacobians) or mink
     features: dict[str, PolicyFeature] = field(default_factory=dict)
     features_map: dict[str, str] = field(
         default_factory=lambda: {
@@ -94,5 +95,6 @@ class KaleidoBoxEnvConfig(EnvConfig):
             "texture": self.texture,
             "admittance": self.admittance,
             "calibration": self.calibration,
+            "ik_backend": self.ik_backend,
             "max_episode_steps": self.episode_length,
         }

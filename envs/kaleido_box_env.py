@@ -10,7 +10,11 @@ import mujoco
 import numpy as np
 from lerobot_tact.controllers.admittance import AdmittanceParams
 from lerobot_tact.controllers.retargeting import Calibration
-from lerobot_tact.controllers.whole_body_controller import WholeBodyController, WholeBodyControllerParams
+from lerobot_tact.controllers.whole_body_controller import (
+    IK_BACKENDS,
+    WholeBodyController,
+    WholeBodyControllerParams,
+)
 from lerobot_tact.envs import names
 from lerobot_tact.envs.scene import (
     LIFT_BOX_WIDTHS,
@@ -131,6 +135,7 @@ class KaleidoBoxEnv(gym.Env):
     | ``admittance`` | True | tactile admittance on/off (reset option too) |
     | ``calibration`` | HRC defaults | operator calibration: a ``Calibration`` or a JSON path (reset option) |
     | ``render_size`` | (240, 320) | ``render()`` frame size |
+    | ``ik_backend`` | ``"fast"`` | ``fast`` (mink's QP assembled from MuJoCo Jacobians, ~3x faster) or ``mink`` |
 
     ## Version history
     * v0: initial release.
@@ -151,7 +156,10 @@ class KaleidoBoxEnv(gym.Env):
         admittance: bool = True,
         calibration=None,
         render_size: tuple[int, int] = (240, 320),
+        ik_backend: str = "fast",
     ):
+        if ik_backend not in IK_BACKENDS:
+            raise TactError(f"unknown ik_backend {ik_backend!r}; valid: {', '.join(IK_BACKENDS)}")
         if task not in TASK_NAMES:
             raise TactError(f"unknown task {task!r}; valid: {', '.join(TASK_NAMES)}")
         if tactile_mode not in TACTILE_MODES:
@@ -159,6 +167,7 @@ class KaleidoBoxEnv(gym.Env):
         if render_mode not in (None, "rgb_array"):
             raise TactError(f"unknown render_mode {render_mode!r}; valid: 'rgb_array' or None")
         self.task_name = task
+        self.ik_backend = ik_backend
         self.render_mode = render_mode
         self.tactile_mode = tactile_mode
         self.image_size = tuple(int(v) for v in image_size)
@@ -244,7 +253,9 @@ class KaleidoBoxEnv(gym.Env):
         )
         if scene != self._scene or self.model is None:
             self._load_scene(scene)
-        params = WholeBodyControllerParams(admittance=AdmittanceParams(enabled=bool(opts["admittance"])))
+        params = WholeBodyControllerParams(
+            admittance=AdmittanceParams(enabled=bool(opts["admittance"])), ik_backend=self.ik_backend
+        )
         self.controller = WholeBodyController(
             self.model, robot_only_model(), params, opts["calibration"], skin=self.skin
         )
