@@ -21,7 +21,7 @@ export MUJOCO_GL
 .PHONY: help venv test demo lint format bench clean distclean
 
 help:
-	@echo "make demo    build the scene, press the box on the robot, write pictures to $(OUT)/"
+	@echo "make demo    record demos, train TACT (lerobot-train), evaluate (lerobot-eval), report in $(OUT)/"
 	@echo "make test    run the fast test suite (pytest, 'slow' tests excluded)"
 	@echo "make venv    create $(VENV) and install the package editable with its dev extra"
 	@echo "make lint    ruff check + format check"

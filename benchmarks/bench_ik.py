@@ -18,6 +18,7 @@ import time
 
 import mujoco
 import numpy as np
+
 from lerobot_tact.controllers.fast_ik import FastWholeBodyIK
 from lerobot_tact.controllers.whole_body_ik import SIDES, IKTargets, WholeBodyIK
 from lerobot_tact.envs.scene import robot_only_model

@@ -20,11 +20,11 @@ import time
 
 import mujoco
 import numpy as np
+
 from lerobot_tact.envs import names
 from lerobot_tact.envs.scene import compile_scene
 from lerobot_tact.envs.skin import Skin
 from lerobot_tact.envs.skin_layout import default_skin_layout
-
 from lerobot_tact.features import IMAGE_SHAPE
 
 PRESS_FORCE = 15.0  # [N] pushing the box back against the chest in the contact scenario

@@ -22,10 +22,10 @@ import torch
 from lerobot.configs import FeatureType, PolicyFeature
 from lerobot.policies.act.configuration_act import ACTConfig
 from lerobot.policies.act.modeling_act import ACTPolicy
-from lerobot_tact.policies.tact.configuration_tact import VARIANTS, TACTConfig
-from lerobot_tact.policies.tact.modeling_tact import TACTPolicy
 
 from lerobot_tact import features as ft
+from lerobot_tact.policies.tact.configuration_tact import VARIANTS, TACTConfig
+from lerobot_tact.policies.tact.modeling_tact import TACTPolicy
 
 
 def hex_like_neighbors(n: int, row: int = 12) -> list[list[int]]:

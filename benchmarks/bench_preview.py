@@ -28,6 +28,7 @@ import statistics  # noqa: E402
 import time  # noqa: E402
 
 import numpy as np  # noqa: E402
+
 from lerobot_tact.controllers.footstep_planner import FootstepParams, FootstepPlanner  # noqa: E402
 from lerobot_tact.controllers.preview_control import (  # noqa: E402
     PreviewController,

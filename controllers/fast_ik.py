@@ -61,9 +61,9 @@ from ctypes import c_int
 import daqp
 import mujoco
 import numpy as np
-from lerobot_tact.controllers.whole_body_ik import SIDES, IKParams, IKTargets
 from mink import SE3, SO3
 
+from lerobot_tact.controllers.whole_body_ik import SIDES, IKParams, IKTargets
 from lerobot_tact.errors import TactError
 
 __all__ = ["FastWholeBodyIK"]

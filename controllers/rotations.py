@@ -196,7 +196,9 @@ _NEAR_PI = 1e-3
 
 def _log_so3(R: np.ndarray) -> np.ndarray:
     """(..., 3, 3) rotations -> (..., 3) rotation vectors."""
-    v = 0.5 * np.stack([R[..., 2, 1] - R[..., 1, 2], R[..., 0, 2] - R[..., 2, 0], R[..., 1, 0] - R[..., 0, 1]], -1)
+    v = 0.5 * np.stack(
+        [R[..., 2, 1] - R[..., 1, 2], R[..., 0, 2] - R[..., 2, 0], R[..., 1, 0] - R[..., 0, 1]], -1
+    )
     theta = np.arccos(np.clip((np.trace(R, axis1=-2, axis2=-1) - 1.0) / 2.0, -1.0, 1.0))
     sin = np.sin(theta)
     scale = np.where(theta < 1e-8, 1.0, theta / np.where(sin > 1e-12, sin, 1.0))

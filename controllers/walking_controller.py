@@ -42,11 +42,11 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
+
 from lerobot_tact.controllers.dcm_feedback import DcmFeedback, DcmFeedbackParams
 from lerobot_tact.controllers.foot_damping import FootDamping, FootDampingParams, _check_wrenches, _zmp_of
 from lerobot_tact.controllers.footstep_planner import SIDES, Footstep, FootstepParams, FootstepPlanner
 from lerobot_tact.controllers.preview_control import PreviewController, PreviewControlParams
-
 from lerobot_tact.errors import TactError
 
 __all__ = ["WalkingController", "WalkingControllerParams", "WalkingTargets"]

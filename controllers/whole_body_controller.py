@@ -20,10 +20,10 @@ import numpy as np
 from lerobot_tact.errors import TactError
 
 from .admittance import AdmittanceParams, TactileAdmittance
+from .fast_ik import FastWholeBodyIK
 from .lag_filter import FirstOrderLag, RotationLag
 from .retargeting import ArmModel, ArmTarget, ArmTargets, Calibration, Retargeter
 from .walking_controller import WalkingController, WalkingControllerParams
-from .fast_ik import FastWholeBodyIK
 from .whole_body_ik import IKParams, IKTargets, WholeBodyIK
 
 SIDES = ("l", "r")

@@ -6,8 +6,8 @@ from dataclasses import dataclass, field
 
 from lerobot.configs import FeatureType, PolicyFeature
 from lerobot.envs.configs import EnvConfig
-from lerobot_tact.envs.registration import GYM_TASKS, NAMESPACE, register_envs
 
+from lerobot_tact.envs.registration import GYM_TASKS, NAMESPACE, register_envs
 from lerobot_tact.errors import TactError
 from lerobot_tact.features import (
     ACTION,

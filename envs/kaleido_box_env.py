@@ -8,6 +8,7 @@ import os
 import gymnasium as gym
 import mujoco
 import numpy as np
+
 from lerobot_tact.controllers.admittance import AdmittanceParams
 from lerobot_tact.controllers.retargeting import Calibration
 from lerobot_tact.controllers.whole_body_controller import (
@@ -27,9 +28,10 @@ from lerobot_tact.envs.scene import (
 from lerobot_tact.envs.skin import Skin
 from lerobot_tact.envs.skin_layout import default_skin_layout
 from lerobot_tact.envs.tasks import LiftTask, ReorientTask, TaskStatus
-
 from lerobot_tact.errors import TactError
 from lerobot_tact.features import (
+    ACT_L_WRIST_ROT6D,
+    ACT_R_WRIST_ROT6D,
     ACTION_DIM,
     ENV_CAMERA,
     ENV_PIXELS_KEY,
@@ -70,10 +72,18 @@ ACTION_HIGH = np.array(
 )
 """Action bounds: human elbow/wrist positions relative to the human waist [m], rot6d entries, grip triggers."""
 
+ROT6D_EPS = 1e-6
+"""A wrist rot6d whose first column, or the second column's part orthogonal to it, is shorter than this does
+not define a rotation: that wrist keeps its previous orientation command (``info["rot6d_held"]``)."""
+
 TOUCH_MAX = 50.0
 """Upper bound of the touch intensity in the observation space [mm of virtual indentation]."""
 
 RESET_OPTIONS = ("box_position", "size_scale", "box_width", "texture", "admittance", "calibration")
+
+FRAMEWORK_OPTION_PREFIX = "lerobot_"
+"""Reset options with this prefix are signals between LeRobot's own wrappers (``lerobot-eval`` passes
+``lerobot_new_rollout``); the env ignores them."""
 
 TASK_NAMES = ("reorient", "lift", "carry")
 
@@ -103,7 +113,8 @@ class KaleidoBoxEnv(gym.Env):
     ## Action space
     ``Box(26,)`` float32 (``lerobot_tact.features``): l_elbow xyz, l_wrist xyz, l_wrist rot6d, r_elbow xyz,
     r_wrist xyz, r_wrist rot6d [m, relative to the human waist], l_grip, r_grip [0..1]. Out-of-bounds actions are
-    clipped (counted in ``info["action_clipped"]``); wrong shapes and NaN/inf raise ``ValueError``.
+    clipped (counted in ``info["action_clipped"]``); a degenerate wrist rot6d (e.g. all zeros) keeps that wrist's
+    previous orientation command (``info["rot6d_held"]``); wrong shapes and NaN/inf raise ``ValueError``.
 
     ## Observation space
     ``Dict``: ``agent_pos`` (16,) arm joints [rad] (left 7, right 7) and gripper openings [0..1];
@@ -211,7 +222,7 @@ class KaleidoBoxEnv(gym.Env):
     # ------------------------------------------------------------------ options
     @staticmethod
     def _validate_options(opts: dict) -> None:
-        unknown = set(opts) - set(RESET_OPTIONS)
+        unknown = {k for k in opts if not k.startswith(FRAMEWORK_OPTION_PREFIX)} - set(RESET_OPTIONS)
         if unknown:
             raise TactError(f"unknown reset options {sorted(unknown)}; valid: {', '.join(RESET_OPTIONS)}")
         p = opts.get("box_position")
@@ -228,7 +239,7 @@ class KaleidoBoxEnv(gym.Env):
         opts = dict(self._defaults)
         if options:
             self._validate_options(options)
-            opts.update({k: v for k, v in options.items() if v is not None})
+            opts.update({k: v for k, v in options.items() if v is not None and k in RESET_OPTIONS})
         rng = self.np_random
         if opts["box_position"] is None:
             opts["box_position"] = float(rng.uniform(*BOX_POSITION_RANGE))
@@ -272,6 +283,7 @@ class KaleidoBoxEnv(gym.Env):
         self._walk_started = False
         self.episode_options = {k: v for k, v in opts.items() if k != "calibration"}
         self._clip_count = 0
+        self._last_action = self.controller.rest_action.copy()
         obs = self._observation()
         info = {"is_success": False, "episode_options": dict(self.episode_options)}
         return obs, info
@@ -291,6 +303,12 @@ class KaleidoBoxEnv(gym.Env):
         clipped = np.clip(a, self.action_space.low, self.action_space.high)
         n_clipped = int(np.sum(clipped != a))
         self._clip_count += n_clipped
+        held = 0
+        for sl in (ACT_L_WRIST_ROT6D, ACT_R_WRIST_ROT6D):
+            if _degenerate_rot6d(clipped[sl]):
+                clipped[sl] = self._last_action[sl]
+                held += 1
+        self._last_action = clipped
         self.controller.set_action(clipped)
         m, d = self.model, self.data
         unstable = False
@@ -317,6 +335,7 @@ class KaleidoBoxEnv(gym.Env):
             "failure_reason": status.reason,
             "sim_unstable": unstable,
             "action_clipped": n_clipped,
+            "rot6d_held": held,
             **status.flags,
             **status.rewards,
             **{f"ctrl_{k}": v for k, v in self._scalar_diagnostics().items()},
@@ -404,3 +423,9 @@ class KaleidoBoxEnv(gym.Env):
             if np.isscalar(v) and not isinstance(v, str):
                 out[k] = float(v)
         return out
+
+
+def _degenerate_rot6d(r: np.ndarray) -> bool:
+    a1, a2 = r[:3], r[3:]
+    n1 = float(np.linalg.norm(a1))
+    return n1 < ROT6D_EPS or float(np.linalg.norm(a2 - (a1 @ a2) / n1**2 * a1)) < ROT6D_EPS

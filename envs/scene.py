@@ -11,10 +11,10 @@ import importlib.resources
 
 import mujoco
 import numpy as np
+
 from lerobot_tact.envs import names
 from lerobot_tact.envs.skin import add_skin_to_spec
 from lerobot_tact.envs.skin_layout import SkinLayout, default_skin_layout
-
 from lerobot_tact.errors import TactError
 
 TABLE_HEIGHT = 0.76

@@ -21,10 +21,10 @@ import dataclasses
 
 import mujoco
 import numpy as np
-from lerobot_tact.envs import names
-from lerobot_tact.envs.skin_layout import SkinLayout
 from scipy.spatial import Delaunay
 
+from lerobot_tact.envs import names
+from lerobot_tact.envs.skin_layout import SkinLayout
 from lerobot_tact.errors import TactError
 from lerobot_tact.features import TACTILE_MODES
 

@@ -10,6 +10,7 @@ import dataclasses
 
 import mujoco
 import numpy as np
+
 from lerobot_tact.envs import names
 from lerobot_tact.envs.scene import TABLE_HEIGHT, TABLE_NEAR_EDGE_X, TABLE_SIZE
 

@@ -1,5 +1,6 @@
 import numpy as np
 import pytest
+
 from lerobot_tact.controllers.admittance import (
     DEFAULT_PATCHES,
     HANDLED_PATCHES,
@@ -8,7 +9,6 @@ from lerobot_tact.controllers.admittance import (
     TactileAdmittance,
 )
 from lerobot_tact.controllers.retargeting import TARGET_NAMES
-
 from lerobot_tact.errors import TactError
 
 DT = 0.002

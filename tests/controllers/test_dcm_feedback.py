@@ -6,9 +6,9 @@ import math
 
 import numpy as np
 import pytest
+
 from lerobot_tact.controllers.dcm_feedback import DcmFeedback, DcmFeedbackParams, com_acc_from_zmp
 from lerobot_tact.controllers.preview_control import dcm, lipm_step, omega
-
 from lerobot_tact.errors import TactError
 
 H = 0.8

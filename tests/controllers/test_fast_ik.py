@@ -5,11 +5,11 @@ import dataclasses
 import mujoco
 import numpy as np
 import pytest
+
 from lerobot_tact.controllers import fast_ik
 from lerobot_tact.controllers.fast_ik import FastWholeBodyIK
 from lerobot_tact.controllers.whole_body_ik import SIDES, IKParams, IKTargets, WholeBodyIK
 from lerobot_tact.envs.scene import robot_only_model
-
 from lerobot_tact.errors import TactError
 
 GRIPPERS = {"l": "l_gripper", "r": "r_gripper"}

@@ -6,8 +6,8 @@ import math
 
 import numpy as np
 import pytest
-from lerobot_tact.controllers.foot_damping import DampingGains, FootDamping, FootDampingParams, measured_zmp
 
+from lerobot_tact.controllers.foot_damping import DampingGains, FootDamping, FootDampingParams, measured_zmp
 from lerobot_tact.errors import TactError
 
 DT = 0.002

@@ -6,8 +6,8 @@ import math
 
 import numpy as np
 import pytest
-from lerobot_tact.controllers.footstep_planner import Footstep, FootstepParams, FootstepPlanner
 
+from lerobot_tact.controllers.footstep_planner import Footstep, FootstepParams, FootstepPlanner
 from lerobot_tact.errors import TactError
 
 DT = 0.002

@@ -1,9 +1,9 @@
 import numpy as np
 import pytest
-from lerobot_tact.controllers.lag_filter import DEFAULT_TAU, FirstOrderLag, RotationLag, lag_alpha
-from lerobot_tact.controllers.rotations import is_rotation, rotation_angle
 from scipy.spatial.transform import Rotation
 
+from lerobot_tact.controllers.lag_filter import DEFAULT_TAU, FirstOrderLag, RotationLag, lag_alpha
+from lerobot_tact.controllers.rotations import is_rotation, rotation_angle
 from lerobot_tact.errors import TactError
 
 

@@ -6,6 +6,7 @@ import math
 
 import numpy as np
 import pytest
+
 from lerobot_tact.controllers.footstep_planner import FootstepParams, FootstepPlanner
 from lerobot_tact.controllers.preview_control import (
     PreviewController,
@@ -16,7 +17,6 @@ from lerobot_tact.controllers.preview_control import (
     preview_gains,
     zmp_from_com,
 )
-
 from lerobot_tact.errors import TactError
 
 H = 0.8

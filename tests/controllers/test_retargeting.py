@@ -1,5 +1,7 @@
 import numpy as np
 import pytest
+from scipy.spatial.transform import Rotation
+
 from lerobot_tact.controllers.retargeting import (
     DEFAULT_HUMAN_ARMS,
     POSTURES,
@@ -15,8 +17,6 @@ from lerobot_tact.controllers.retargeting import (
     rest_action,
 )
 from lerobot_tact.controllers.rotations import is_rotation, mirror_point, rot6d_from_matrix, rotation_angle
-from scipy.spatial.transform import Rotation
-
 from lerobot_tact.errors import TactError
 from lerobot_tact.features import (
     ACT_L_ELBOW,

@@ -1,5 +1,7 @@
 import numpy as np
 import pytest
+from scipy.spatial.transform import Rotation
+
 from lerobot_tact.controllers.rotations import (
     SAGITTAL_MIRROR,
     is_rotation,
@@ -11,8 +13,6 @@ from lerobot_tact.controllers.rotations import (
     rotation_angle,
     slerp,
 )
-from scipy.spatial.transform import Rotation
-
 from lerobot_tact.errors import TactError
 
 

@@ -1,9 +1,9 @@
 import numpy as np
 import pytest
+
 from lerobot_tact.controllers.retargeting import rest_action
 from lerobot_tact.controllers.rotations import matrix_from_rot6d, rot6d_from_matrix, rotation_angle
 from lerobot_tact.controllers.tracker_gate import TrackerGate, TrackerGateParams, smoothstep
-
 from lerobot_tact.errors import TactError
 from lerobot_tact.features import ACT_L_WRIST, ACT_L_WRIST_ROT6D, ACT_R_ELBOW
 

@@ -6,11 +6,11 @@ import math
 
 import numpy as np
 import pytest
+
 from lerobot_tact.controllers.dcm_feedback import DcmFeedbackParams
 from lerobot_tact.controllers.foot_damping import measured_zmp
 from lerobot_tact.controllers.preview_control import lipm_step
 from lerobot_tact.controllers.walking_controller import WalkingController, WalkingControllerParams
-
 from lerobot_tact.errors import TactError
 
 H = 0.8

@@ -1,6 +1,7 @@
 import mujoco
 import numpy as np
 import pytest
+
 from lerobot_tact.envs.scene import build_spec
 
 

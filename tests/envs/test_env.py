@@ -3,10 +3,10 @@
 import gymnasium as gym
 import numpy as np
 import pytest
-from lerobot_tact.envs.kaleido_box_config import KaleidoBoxEnvConfig
-from lerobot_tact.envs.kaleido_box_env import KaleidoBoxEnv
 
 import lerobot_tact  # noqa: F401  (registers the gym ids)
+from lerobot_tact.envs.kaleido_box_config import KaleidoBoxEnvConfig
+from lerobot_tact.envs.kaleido_box_env import KaleidoBoxEnv
 from lerobot_tact.errors import TactError
 
 
@@ -118,3 +118,22 @@ def test_scripted_operator_succeeds_at_training_positions():
         _, info = run_episode(e, ReorientOperator(e, np.random.default_rng(i)), i, {"box_position": p}, 120)
         wins += info["is_success"]
     assert wins == 3
+
+
+def test_degenerate_rot6d_inside_the_action_space_holds_the_previous_wrist_orientation(env):
+    """All zeros is inside the action space but encodes no rotation: the env must not crash on it."""
+    env.reset(seed=0, options={"box_position": 0.0})
+    rest = env.unwrapped.rest_action
+    env.step(rest)
+    before = env.unwrapped.controller.arm_targets()
+    a = rest.copy()
+    a[6:12] = 0.0  # left rot6d: zero first column
+    a[18:24] = np.tile(a[18:21], 2)  # right rot6d: parallel columns
+    assert env.action_space.contains(a)
+    _, _, _, _, info = env.step(a)
+    assert info["rot6d_held"] == 2
+    after = env.unwrapped.controller.arm_targets()
+    np.testing.assert_allclose(after.left.wrist_rot, before.left.wrist_rot, atol=1e-9)
+    np.testing.assert_allclose(after.right.wrist_rot, before.right.wrist_rot, atol=1e-9)
+    _, _, _, _, info = env.step(np.zeros(26, np.float32))
+    assert info["rot6d_held"] == 2 and not info["fall"]

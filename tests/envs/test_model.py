@@ -3,9 +3,9 @@
 import mujoco
 import numpy as np
 import pytest
+
 from lerobot_tact.envs import names
 from lerobot_tact.envs.scene import compile_scene
-
 from lerobot_tact.features import IMAGE_SHAPE
 
 # Constant-name suffix (or prefix) -> MuJoCo element type the names must exist as.

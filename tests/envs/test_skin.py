@@ -3,9 +3,9 @@
 import mujoco
 import numpy as np
 import pytest
+
 from lerobot_tact.envs.skin import PROXIMITY_RANGE, TAXEL_OFFSET, Skin
 from lerobot_tact.envs.skin_layout import ROW_SPACING, default_skin_layout
-
 from lerobot_tact.errors import TactError
 
 from .conftest import press, pressing_model

@@ -5,6 +5,7 @@ from __future__ import annotations
 import pytest
 import torch
 from lerobot.configs import FeatureType, PolicyFeature
+
 from lerobot_tact.policies.tact import TACTConfig
 
 STATE_DIM = 16

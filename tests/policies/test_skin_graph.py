@@ -6,14 +6,14 @@ import json
 
 import numpy as np
 import pytest
+
+from lerobot_tact.errors import TactError
 from lerobot_tact.policies.tact.skin_graph import (
     SkinLayout,
     load_skin_adjacency,
     normalized_adjacency,
     permute_neighbors,
 )
-
-from lerobot_tact.errors import TactError
 
 
 def _layout(n=4, neighbors=None):

@@ -8,9 +8,9 @@ import json
 import draccus
 import pytest
 from lerobot.configs import FeatureType, PolicyFeature, PreTrainedConfig
-from lerobot_tact.policies.tact.configuration_tact import SIZES, VARIANTS, TACTConfig
 
 from lerobot_tact.errors import TactError
+from lerobot_tact.policies.tact.configuration_tact import SIZES, VARIANTS, TACTConfig
 from tests.policies.conftest import make_config, ring_neighbors
 
 

@@ -9,12 +9,12 @@ import torch
 from lerobot.policies.act.configuration_act import ACTConfig
 from lerobot.policies.act.modeling_act import ACTPolicy
 from lerobot.policies.factory import get_policy_class, make_pre_post_processors
+
+from lerobot_tact.errors import TactError
 from lerobot_tact.policies.tact import TACTConfig
 from lerobot_tact.policies.tact.attention import plot_attention
 from lerobot_tact.policies.tact.modeling_tact import SkinGCN, TACTPolicy
 from lerobot_tact.policies.tact.skin_graph import SkinLayout, permute_neighbors
-
-from lerobot_tact.errors import TactError
 from tests.policies.conftest import make_batch, make_config, obs_only, ring_neighbors
 
 VARIANT_KW = {

@@ -3,8 +3,8 @@
 from __future__ import annotations
 
 import torch
-from lerobot_tact.policies.tact.modeling_tact import TACTPolicy
 
+from lerobot_tact.policies.tact.modeling_tact import TACTPolicy
 from tests.policies.conftest import make_config
 
 N_CELLS, N_SAMPLES, STEPS = 8, 64, 150

@@ -6,12 +6,12 @@ import numpy as np
 import pytest
 import torch
 from lerobot.configs import NormalizationMode
+
 from lerobot_tact.policies.tact.processor_tact import (
     AddTactileBatchDimStep,
     floor_tactile_stats,
     make_tact_pre_post_processors,
 )
-
 from tests.policies.conftest import make_config
 
 

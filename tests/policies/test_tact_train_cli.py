@@ -11,9 +11,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from lerobot_tact.policies.tact.skin_graph import SkinLayout
 
 from lerobot_tact import features as ft
+from lerobot_tact.policies.tact.skin_graph import SkinLayout
 
 IMAGE_HW = (32, 40)
 LEROBOT_TRAIN = shutil.which("lerobot-train", path=str(Path(sys.executable).parent)) or shutil.which(
@@ -148,6 +148,7 @@ def test_lerobot_train_and_resume(dataset_root, tmp_path):
 
     # The checkpoint loads back into a working policy with its processors (as lerobot-eval does).
     from lerobot.policies.factory import make_pre_post_processors
+
     from lerobot_tact.policies.tact.modeling_tact import TACTPolicy
 
     policy = TACTPolicy.from_pretrained(out / "checkpoints" / "000003" / "pretrained_model")

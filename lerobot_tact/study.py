@@ -1,0 +1,503 @@
+"""The paper's simulation study (appendix, DESIGN §8) as a resumable pipeline: record, train, evaluate, report.
+
+Stages, each skipping what is already done under ``out``:
+
+1. **record**: the scripted operator's demonstrations (``lerobot_tact.recording.record``, itself resumable) into
+   ``out/data/<repo>``.
+2. **train**: one ``lerobot-train`` run per (policy, data fraction) into ``out/train/<run>``; a finished run (its
+   last checkpoint at the preset's step count) is skipped, an interrupted one is resumed with ``--resume=true``.
+   Replay is built with ``ReplayPolicy.from_dataset`` (nothing to train).
+3. **eval**: every (policy, condition, position, seed) trial not yet in ``out/trials.jsonl`` runs in closed loop
+   (:mod:`lerobot_tact.evaluation`), ``jobs`` processes in parallel; each finished trial is appended and flushed
+   by the parent process, so a killed run loses only the trials in flight.
+4. **report**: ``summary.csv``, ``results.md`` and the plots (:mod:`lerobot_tact.study_plots`).
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import json
+import multiprocessing as mp
+import os
+import pathlib
+import shutil
+import subprocess
+import sys
+import time
+from collections import defaultdict
+from collections.abc import Iterable
+
+from lerobot_tact.errors import TactError
+
+TASK = "KaleidoBoxReorient-v0"
+REPO_ID = "local/kaleido_box_reorient"
+
+EVAL_POSITIONS = tuple(round(-0.2 + 0.02 * i, 2) for i in range(21))
+"""The paper's 21 evaluation positions p = -0.2..0.2 step 0.02 [m]."""
+
+TRAIN_POSITIONS = (-0.1, 0.0, 0.1)
+"""Positions of the demonstrations [m] (10 each in the paper)."""
+
+POLICIES: dict[str, tuple[str, ...] | None] = {
+    "tact": ("--policy.type=tact", "--policy.variant=tact"),
+    "tact_wo_vision": ("--policy.type=tact", "--policy.variant=tact_wo_vision"),
+    "tact_wo_tactile": ("--policy.type=tact", "--policy.variant=tact_wo_tactile"),
+    "tact_gcn1": ("--policy.type=tact", "--policy.variant=tact_gcn1"),
+    "tact_gcn2": ("--policy.type=tact", "--policy.variant=tact_gcn2"),
+    "tact_gcn3": ("--policy.type=tact", "--policy.variant=tact_gcn3"),
+    "replay": None,
+}
+"""The study's policies: ``lerobot-train`` arguments, or None for Replay (built from the dataset)."""
+
+
+@dataclasses.dataclass(frozen=True)
+class Condition:
+    """An evaluation condition: env reset options and the fraction of demonstrations trained on."""
+
+    group: str
+    label: str
+    options: dict = dataclasses.field(default_factory=dict)
+    data_fraction: float = 1.0
+
+
+CONDITIONS: dict[str, Condition] = {
+    "baseline": Condition("baseline", "baseline"),
+    **{f"data_{pct}": Condition("data", f"{pct} %", data_fraction=pct / 100) for pct in (80, 60, 40, 20)},
+    **{f"size_{d:+d}": Condition("size", f"{d:+d} %", {"size_scale": 1 + d / 100}) for d in (8, 4, -4, -8)},
+    "texture_checker_yellow": Condition("texture", "yellow checker", {"texture": "checker_yellow"}),
+    "texture_checker_red": Condition("texture", "red checker", {"texture": "checker_red"}),
+    "admittance_off": Condition("admittance", "off", {"admittance": False}),
+}
+"""The paper's conditions (Fig. sim-result C-F); ``baseline`` is data 100 %, size 0 %, sponge, admittance on."""
+
+
+@dataclasses.dataclass(frozen=True)
+class Preset:
+    """What a study run does: which policies, conditions and positions, and how each policy is trained.
+
+    Attributes:
+        name: preset name (``quick``, ``paper``, or a custom one in tests).
+        policies: keys of :data:`POLICIES`.
+        conditions: keys of :data:`CONDITIONS`.
+        positions: evaluation box positions [m].
+        seeds: evaluation seeds per (policy, condition, position).
+        train_positions: box positions of the demonstrations [m].
+        episodes_per_position: demonstrations per training position.
+        steps: ``lerobot-train`` steps per policy.
+        batch_size: training batch size.
+        size: TACT model size preset (``paper``, ``cpu_small``, ``tiny``).
+        lr: learning rate (transformer and backbone).
+        pretrained_backbone: ImageNet ResNet18 weights (needs network on first use) or from scratch.
+        max_episode_steps: evaluation episode cap [env steps of 0.1 s].
+        train_seed: ``lerobot-train`` seed.
+    """
+
+    name: str
+    policies: tuple[str, ...]
+    conditions: tuple[str, ...]
+    positions: tuple[float, ...] = EVAL_POSITIONS
+    seeds: tuple[int, ...] = (0,)
+    train_positions: tuple[float, ...] = TRAIN_POSITIONS
+    episodes_per_position: int = 10
+    steps: int = 2000
+    batch_size: int = 8
+    size: str = "cpu_small"
+    lr: float = 1e-4
+    pretrained_backbone: bool = False
+    max_episode_steps: int = 100
+    train_seed: int = 1000
+
+    def __post_init__(self):
+        bad = [p for p in self.policies if p not in POLICIES]
+        if bad:
+            raise TactError(f"unknown policies {bad}; valid: {', '.join(POLICIES)}")
+        bad = [c for c in self.conditions if c not in CONDITIONS]
+        if bad:
+            raise TactError(f"unknown conditions {bad}; valid: {', '.join(CONDITIONS)}")
+        if self.steps < 1 or self.batch_size < 1 or self.episodes_per_position < 1:
+            raise TactError(
+                f"steps {self.steps}, batch_size {self.batch_size} and episodes_per_position "
+                f"{self.episodes_per_position} must all be >= 1"
+            )
+
+
+PRESETS: dict[str, Preset] = {
+    # About 2 hours on 2 CPU cores: four policies, baseline and texture conditions, 2000 steps of a small model.
+    "quick": Preset(
+        name="quick",
+        policies=("tact", "tact_wo_vision", "tact_wo_tactile", "replay"),
+        conditions=("baseline", "texture_checker_yellow", "texture_checker_red"),
+    ),
+    # The full design of the paper's appendix: long on a CPU, practical on one GPU.
+    "paper": Preset(
+        name="paper",
+        policies=tuple(POLICIES),
+        conditions=tuple(CONDITIONS),
+        steps=50_000,
+        batch_size=8,
+        size="paper",
+        lr=1e-5,
+        pretrained_backbone=True,
+        max_episode_steps=150,
+    ),
+}
+
+
+# ---------------------------------------------------------------------------------------------------- plan
+def train_runs(preset: Preset) -> dict[str, tuple[str, float]]:
+    """Training runs needed: run name -> (policy, data fraction)."""
+    runs = {}
+    for policy in preset.policies:
+        for cond in preset.conditions:
+            frac = CONDITIONS[cond].data_fraction
+            runs[run_name(policy, frac)] = (policy, frac)
+    return runs
+
+
+def run_name(policy: str, fraction: float) -> str:
+    """``tact`` for all demonstrations, ``tact_data40`` for 40 % of them."""
+    return policy if fraction == 1.0 else f"{policy}_data{round(100 * fraction)}"
+
+
+def trials(preset: Preset) -> list[dict]:
+    """Every trial of the preset: policy, condition, p, seed."""
+    return [
+        {"policy": pol, "condition": cond, "p": p, "seed": seed}
+        for pol in preset.policies
+        for cond in preset.conditions
+        for p in preset.positions
+        for seed in preset.seeds
+    ]
+
+
+def trial_key(t: dict) -> tuple:
+    return (t["policy"], t["condition"], round(float(t["p"]), 4), int(t["seed"]))
+
+
+def episode_subset(episodes: list[dict], fraction: float, positions: Iterable[float]) -> list[int]:
+    """The same subset for every policy: the first ``round(fraction * n)`` demonstrations of each position."""
+    by_pos = defaultdict(list)
+    for e in sorted(episodes, key=lambda e: e["episode_index"]):
+        by_pos[round(e["box_position"], 4)].append(e["episode_index"])
+    out = []
+    for p in positions:
+        ids = by_pos.get(round(p, 4), [])
+        out += ids[: max(1, round(fraction * len(ids)))] if ids else []
+    return sorted(out)
+
+
+# ---------------------------------------------------------------------------------------------------- stages
+class Study:
+    """One study run under ``out`` (see the module docstring).
+
+    Args:
+        preset: what to run.
+        out: output folder (everything, including the dataset, lives under it).
+        jobs: parallel evaluation processes.
+        log: a print-like callable for progress lines.
+    """
+
+    def __init__(self, preset: Preset, out: str | os.PathLike, jobs: int = 1, log=print):
+        if jobs < 1:
+            raise TactError(f"jobs must be >= 1, got {jobs}")
+        self.preset = preset
+        self.out = pathlib.Path(out)
+        self.jobs = jobs
+        self.log = log
+        self.data_root = self.out / "data" / REPO_ID.split("/")[-1]
+        self.trials_path = self.out / "trials.jsonl"
+
+    # -------------------------------------------------------------- record
+    def record(self) -> None:
+        """Record (or top up) the demonstrations."""
+        from lerobot_tact.recording import record
+
+        s = record(
+            TASK,
+            list(self.preset.train_positions),
+            self.preset.episodes_per_position,
+            REPO_ID,
+            self.data_root,
+            seed=0,
+        )
+        self.log(f"[record] {s.kept} new demonstrations ({s.rejected} rejected) in {s.seconds:.0f} s")
+
+    def episodes(self) -> list[dict]:
+        path = self.data_root / "meta" / "tact_episodes.jsonl"
+        if not path.is_file():
+            raise TactError(f"no demonstrations at {self.data_root}: run the record stage first")
+        return [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
+
+    # -------------------------------------------------------------- train
+    def checkpoint(self, run: str) -> pathlib.Path:
+        """The final checkpoint folder of a training run."""
+        return self.out / "train" / run / "checkpoints" / "last" / "pretrained_model"
+
+    def train(self) -> None:
+        """Train (or resume, or skip) every run of the preset."""
+        for run, (policy, frac) in train_runs(self.preset).items():
+            if self._finished(run):
+                self.log(f"[train] {run}: done, skipped")
+                continue
+            ids = episode_subset(self.episodes(), frac, self.preset.train_positions)
+            t0 = time.perf_counter()
+            if POLICIES[policy] is None:
+                self._build_replay(run, ids)
+            else:
+                self._lerobot_train(run, policy, ids)
+            self.log(f"[train] {run}: {len(ids)} demonstrations, {time.perf_counter() - t0:.0f} s")
+
+    def _finished(self, run: str) -> bool:
+        ckpt = self.checkpoint(run)
+        if POLICIES[train_runs(self.preset)[run][0]] is None:
+            return (ckpt / "config.json").is_file()
+        step_file = ckpt.parent / "training_state" / "training_step.json"
+        return step_file.is_file() and json.loads(step_file.read_text())["step"] >= self.preset.steps
+
+    def train_command(self, run: str, policy: str, episodes: list[int]) -> list[str]:
+        """The ``lerobot-train`` command line of a run (stored with the results)."""
+        p = self.preset
+        return [
+            sys.executable,
+            "-m",
+            "lerobot.scripts.lerobot_train",
+            *POLICIES[policy],
+            f"--policy.size={p.size}",
+            f"--policy.optimizer_lr={p.lr}",
+            f"--policy.optimizer_lr_backbone={p.lr}",
+            "--policy.pretrained_backbone_weights="
+            + ("ResNet18_Weights.IMAGENET1K_V1" if p.pretrained_backbone else "null"),
+            "--policy.push_to_hub=false",
+            f"--dataset.repo_id={REPO_ID}",
+            f"--dataset.root={self.data_root}",
+            f"--dataset.episodes=[{','.join(map(str, episodes))}]",
+            f"--batch_size={p.batch_size}",
+            f"--steps={p.steps}",
+            f"--save_freq={max(1, min(p.steps, 1000))}",
+            f"--log_freq={max(1, min(p.steps, 100))}",
+            f"--seed={p.train_seed}",
+            "--num_workers=1",
+            "--wandb.enable=false",
+            f"--output_dir={self.out / 'train' / run}",
+        ]
+
+    def _lerobot_train(self, run: str, policy: str, episodes: list[int]) -> None:
+        run_dir = self.out / "train" / run
+        last = run_dir / "checkpoints" / "last" / "pretrained_model"
+        if (last / "train_config.json").is_file():
+            cmd = [
+                sys.executable,
+                "-m",
+                "lerobot.scripts.lerobot_train",
+                f"--config_path={last / 'train_config.json'}",
+                "--resume=true",
+            ]
+        else:
+            if run_dir.exists():  # started but never checkpointed: nothing to resume
+                shutil.rmtree(run_dir)
+            cmd = self.train_command(run, policy, episodes)
+        run_dir.parent.mkdir(parents=True, exist_ok=True)
+        log_path = self.out / "train" / f"{run}.log"
+        env = dict(os.environ, HF_HUB_OFFLINE=os.environ.get("HF_HUB_OFFLINE", "1"))
+        with open(log_path, "a") as log:
+            log.write(" ".join(cmd) + "\n")
+            log.flush()
+            rc = subprocess.call(cmd, stdout=log, stderr=subprocess.STDOUT, env=env)
+        if rc != 0:
+            raise TactError(f"lerobot-train for {run} failed with exit status {rc}; see {log_path}")
+
+    def _build_replay(self, run: str, episodes: list[int]) -> None:
+        from lerobot_tact.policies.replay.modeling_replay import ReplayPolicy
+        from lerobot_tact.policies.replay.processor_replay import make_replay_pre_post_processors
+
+        ckpt = self.checkpoint(run)
+        policy = ReplayPolicy.from_dataset(REPO_ID, self.data_root, episodes, seed=self.preset.train_seed)
+        policy.save_pretrained(ckpt)
+        for proc in make_replay_pre_post_processors(policy.config):
+            proc.save_pretrained(ckpt)
+
+    # -------------------------------------------------------------- eval
+    def done_trials(self) -> dict[tuple, dict]:
+        """Finished trials by key (a torn last line from a killed run is ignored)."""
+        done = {}
+        if self.trials_path.is_file():
+            for line in self.trials_path.read_text().splitlines():
+                try:
+                    rec = json.loads(line)
+                except json.JSONDecodeError:
+                    continue
+                done[trial_key(rec)] = rec
+        return done
+
+    def evaluate(self) -> None:
+        """Run every trial not yet recorded; results appended to ``trials.jsonl`` as they finish."""
+        done = self.done_trials()
+        todo = [t for t in trials(self.preset) if trial_key(t) not in done]
+        self.log(f"[eval] {len(done)} trials done, {len(todo)} to run with {self.jobs} job(s)")
+        if not todo:
+            return
+        work = []
+        for t in todo:
+            cond = CONDITIONS[t["condition"]]
+            ckpt = self.checkpoint(run_name(t["policy"], cond.data_fraction))
+            work.append((str(ckpt), t, cond.options, self.preset.max_episode_steps, self.preset.name))
+        self.trials_path.parent.mkdir(parents=True, exist_ok=True)
+        _drop_torn_tail(self.trials_path)
+        t0 = time.perf_counter()
+        with open(self.trials_path, "a") as f:
+            for i, rec in enumerate(_map(_run_trial, work, self.jobs), 1):
+                f.write(json.dumps(rec) + "\n")
+                f.flush()
+                if i % 10 == 0 or i == len(work):
+                    self.log(f"[eval] {i}/{len(work)} trials, {time.perf_counter() - t0:.0f} s")
+
+    # -------------------------------------------------------------- report
+    def report(self) -> pathlib.Path:
+        """Write ``summary.csv``, ``results.md`` and the plots; returns the markdown path."""
+        from lerobot_tact import study_plots
+
+        records = list(self.done_trials().values())
+        rows = summarize(records)
+        with open(self.out / "summary.csv", "w", newline="") as f:
+            w = csv.DictWriter(f, fieldnames=list(SUMMARY_FIELDS))
+            w.writeheader()
+            w.writerows(rows)
+        plots = study_plots.plot_all(records, self.out / "plots")
+        md = self.out / "results.md"
+        md.write_text(markdown(self.preset, rows, records, plots, self.out))
+        return md
+
+    def run(self, stages: Iterable[str] = ("record", "train", "eval", "report")) -> None:
+        stages = list(stages)
+        bad = [s for s in stages if s not in STAGES]
+        if bad:
+            raise TactError(f"unknown stages {bad}; valid: {', '.join(STAGES)}")
+        self.out.mkdir(parents=True, exist_ok=True)
+        (self.out / "preset.json").write_text(json.dumps(dataclasses.asdict(self.preset), indent=1))
+        for s in STAGES:
+            if s in stages:
+                getattr(self, {"eval": "evaluate"}.get(s, s))()
+
+
+STAGES = ("record", "train", "eval", "report")
+
+
+def _drop_torn_tail(path: pathlib.Path) -> None:
+    """Cut a last line without its newline (a trial killed while being written), so appends start clean."""
+    if not path.is_file():
+        return
+    data = path.read_bytes()
+    if data and not data.endswith(b"\n"):
+        path.write_bytes(data[: data.rfind(b"\n") + 1])
+
+
+SUMMARY_FIELDS = ("policy", "condition", "trials", "successes", "success_rate", "falls")
+
+
+def summarize(records: list[dict]) -> list[dict]:
+    """Per (policy, condition): trials, successes, success rate, falls."""
+    acc: dict[tuple, list[int]] = defaultdict(lambda: [0, 0, 0])
+    for r in records:
+        a = acc[(r["policy"], r["condition"])]
+        a[0] += 1
+        a[1] += bool(r["success"])
+        a[2] += bool(r["fall"])
+    order = {p: i for i, p in enumerate(POLICIES)}
+    corder = {c: i for i, c in enumerate(CONDITIONS)}
+    rows = []
+    for (pol, cond), (n, s, falls) in sorted(
+        acc.items(), key=lambda kv: (order.get(kv[0][0], 99), corder.get(kv[0][1], 99))
+    ):
+        rows.append(
+            {
+                "policy": pol,
+                "condition": cond,
+                "trials": n,
+                "successes": s,
+                "success_rate": round(s / n, 4),
+                "falls": falls,
+            }
+        )
+    return rows
+
+
+def markdown(preset: Preset, rows: list[dict], records: list[dict], plots: list[pathlib.Path], out) -> str:
+    """A results table (success % per policy and condition), falls per policy, the preset and the plots."""
+    policies = list(dict.fromkeys(r["policy"] for r in rows))
+    conds = list(dict.fromkeys(r["condition"] for r in rows))
+    cell = {(r["policy"], r["condition"]): r for r in rows}
+    lines = [
+        f"# Study `{preset.name}`",
+        "",
+        f"Training: {preset.steps} steps, batch {preset.batch_size}, model size `{preset.size}`, lr {preset.lr}, "
+        f"ImageNet backbone {'yes' if preset.pretrained_backbone else 'no (from scratch)'}, seed "
+        f"{preset.train_seed}; {preset.episodes_per_position} demos at each of p = {list(preset.train_positions)}. "
+        f"Evaluation: {len(preset.positions)} positions x seeds {list(preset.seeds)}, episodes capped at "
+        f"{preset.max_episode_steps} steps.",
+        "",
+        "Success rate [%] (successes / trials):",
+        "",
+        "| policy | " + " | ".join(conds) + " | falls |",
+        "|---|" + "---|" * (len(conds) + 1),
+    ]
+    for pol in policies:
+        cells = []
+        falls = n = 0
+        for c in conds:
+            r = cell.get((pol, c))
+            if r is None:
+                cells.append("-")
+                continue
+            cells.append(f"{100 * r['success_rate']:.0f} ({r['successes']}/{r['trials']})")
+            falls += r["falls"]
+            n += r["trials"]
+        lines.append(f"| {pol} | " + " | ".join(cells) + f" | {falls}/{n} |")
+    reasons: dict[str, dict[str, int]] = defaultdict(lambda: defaultdict(int))
+    for r in records:
+        if not r["success"]:
+            reasons[r["policy"]][r["failure_reason"] or "failed"] += 1
+    if reasons:
+        lines += ["", "Failure reasons:", ""]
+        for pol in policies:
+            if reasons.get(pol):
+                lines.append(f"- {pol}: " + ", ".join(f"{k} {v}" for k, v in sorted(reasons[pol].items())))
+    if plots:
+        lines += [""] + [f"![{p.stem}]({p.relative_to(out)})" for p in plots]
+    return "\n".join(lines) + "\n"
+
+
+# ---------------------------------------------------------------------------------------------------- workers
+_WORKER_CACHE: dict = {}
+
+
+def _run_trial(job: tuple) -> dict:
+    """Worker: load (once per process) the checkpoint and an env, run one trial."""
+    from lerobot_tact.evaluation import load_policy, make_env, run_trial
+
+    ckpt, t, options, max_steps, preset = job
+    if _WORKER_CACHE.get("ckpt") != ckpt:
+        _WORKER_CACHE["ckpt"] = ckpt
+        _WORKER_CACHE["policy"] = load_policy(ckpt)
+    if "env" not in _WORKER_CACHE:
+        _WORKER_CACHE["env"] = make_env(TASK, max_episode_steps=max_steps)
+    opts = {"box_position": float(t["p"]), "texture": "sponge", "size_scale": 1.0, "admittance": True}
+    opts.update(options)
+    result = run_trial(_WORKER_CACHE["env"], _WORKER_CACHE["policy"], int(t["seed"]), opts)
+    return {**t, "preset": preset, **result}
+
+
+def _init_worker() -> None:
+    import torch
+
+    torch.set_num_threads(1)
+
+
+def _map(fn, work: list, jobs: int):
+    """``map`` in this process (jobs = 1) or in ``jobs`` spawned processes, results in completion order."""
+    if jobs == 1:
+        yield from map(fn, work)
+        return
+    # Consecutive trials share a checkpoint: hand them out in contiguous chunks so workers reload rarely.
+    with mp.get_context("spawn").Pool(jobs, initializer=_init_worker) as pool:
+        yield from pool.imap_unordered(fn, work, chunksize=max(1, min(8, len(work) // (4 * jobs))))

@@ -1,0 +1,118 @@
+"""Plots of a study in the style of the paper's Fig. sim-result: success rate per policy and condition group."""
+
+from __future__ import annotations
+
+import pathlib
+from collections import defaultdict
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+# Order of the x axis inside each condition group; "baseline" is the reference point of every group.
+GROUPS: dict[str, tuple[str, tuple[tuple[str, str], ...]]] = {
+    "A_baseline": ("(A) baseline", (("baseline", "baseline"),)),
+    "C_data": (
+        "(C) fraction of demonstrations",
+        (
+            ("baseline", "100 %"),
+            ("data_80", "80 %"),
+            ("data_60", "60 %"),
+            ("data_40", "40 %"),
+            ("data_20", "20 %"),
+        ),
+    ),
+    "D_size": (
+        "(D) box size",
+        (
+            ("size_+8", "+8 %"),
+            ("size_+4", "+4 %"),
+            ("baseline", "0 %"),
+            ("size_-4", "-4 %"),
+            ("size_-8", "-8 %"),
+        ),
+    ),
+    "E_texture": (
+        "(E) texture",
+        (
+            ("baseline", "sponge"),
+            ("texture_checker_yellow", "yellow checker"),
+            ("texture_checker_red", "red checker"),
+        ),
+    ),
+    "F_admittance": ("(F) admittance", (("baseline", "on"), ("admittance_off", "off"))),
+}
+
+
+def success_table(records: list[dict]) -> dict[tuple[str, str], tuple[int, int]]:
+    """(policy, condition) -> (successes, trials)."""
+    acc: dict[tuple[str, str], list[int]] = defaultdict(lambda: [0, 0])
+    for r in records:
+        a = acc[(r["policy"], r["condition"])]
+        a[0] += bool(r["success"])
+        a[1] += 1
+    return {k: (s, n) for k, (s, n) in acc.items()}
+
+
+def plot_all(records: list[dict], out_dir: str | pathlib.Path) -> list[pathlib.Path]:
+    """One bar plot per condition group with data (group needs a non-baseline condition, except A) plus the
+    per-position plot of the baseline; returns the PNG paths.
+    """
+    out_dir = pathlib.Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    table = success_table(records)
+    policies = list(dict.fromkeys(r["policy"] for r in records))
+    conds = {c for _, c in table}
+    paths = []
+    for name, (title, xs) in GROUPS.items():
+        present = [(c, label) for c, label in xs if c in conds]
+        if not present or (name != "A_baseline" and all(c == "baseline" for c, _ in present)):
+            continue
+        paths.append(_bars(table, policies, present, title, out_dir / f"{name}.png"))
+    if "baseline" in conds:
+        paths.append(_per_position(records, policies, out_dir / "per_position.png"))
+    return paths
+
+
+def _bars(table, policies, xs, title, path) -> pathlib.Path:
+    fig, ax = plt.subplots(figsize=(1.2 + 1.1 * len(xs) * max(1, len(policies)) / 3, 2.6), dpi=100)
+    width = 0.8 / max(1, len(policies))
+    for i, pol in enumerate(policies):
+        rates = []
+        for c, _ in xs:
+            s, n = table.get((pol, c), (0, 0))
+            rates.append(100 * s / n if n else np.nan)
+        ax.bar(np.arange(len(xs)) + (i - (len(policies) - 1) / 2) * width, rates, width, label=pol)
+    ax.set_xticks(np.arange(len(xs)), [label for _, label in xs])
+    ax.set_ylim(0, 105)
+    ax.set_ylabel("success [%]")
+    ax.set_title(title, fontsize=9)
+    ax.legend(fontsize=6, ncol=2, loc="upper center", bbox_to_anchor=(0.5, -0.15), frameon=False)
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+    return path
+
+
+def _per_position(records, policies, path) -> pathlib.Path:
+    fig, ax = plt.subplots(figsize=(6, 0.5 + 0.3 * len(policies)), dpi=100)
+    for i, pol in enumerate(policies):
+        by_p: dict[float, list[bool]] = defaultdict(list)
+        for r in records:
+            if r["policy"] == pol and r["condition"] == "baseline":
+                by_p[round(float(r["p"]), 3)].append(bool(r["success"]))
+        ps = sorted(by_p)
+        rate = [np.mean(by_p[p]) for p in ps]
+        ax.scatter(ps, [i] * len(ps), c=rate, cmap="RdYlGn", vmin=0, vmax=1, s=40, marker="s")
+    ax.set_yticks(range(len(policies)), policies, fontsize=7)
+    ax.set_xlabel("box position p [m] (green: success, red: failure)")
+    ax.set_title("baseline, per position", fontsize=9)
+    for p in (-0.1, 0.0, 0.1):
+        ax.axvline(p, color="0.8", lw=0.5, zorder=0)
+    ax.set_ylim(-0.6, len(policies) - 0.4)
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+    return path

@@ -1,0 +1,67 @@
+"""Configuration of the Replay baseline (DESIGN §7: a randomly chosen demonstration's actions, open loop)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from lerobot.configs import FeatureType, NormalizationMode, PreTrainedConfig
+from lerobot.optim.optimizers import AdamConfig
+from lerobot.utils.constants import ACTION
+
+from lerobot_tact.errors import TactError
+
+
+@PreTrainedConfig.register_subclass("replay")
+@dataclass
+class ReplayConfig(PreTrainedConfig):
+    """The Replay baseline: stores the demonstrations' action sequences, nothing is learned.
+
+    Attributes:
+        num_episodes: number of stored demonstrations (set by ``ReplayPolicy.from_dataset``).
+        max_length: longest stored demonstration [steps]; shorter ones hold their last action.
+        seed: seed of the episode choice (a ``torch.Generator``; reset draws the next episode).
+    """
+
+    num_episodes: int = 1
+    max_length: int = 1
+    seed: int = 0
+    normalization_mapping: dict[str, NormalizationMode] = field(
+        default_factory=lambda: {
+            "VISUAL": NormalizationMode.IDENTITY,
+            "STATE": NormalizationMode.IDENTITY,
+            "ACTION": NormalizationMode.IDENTITY,
+        }
+    )
+
+    def __post_init__(self):
+        super().__post_init__()
+        if self.num_episodes < 1:
+            raise TactError(f"num_episodes must be >= 1, got {self.num_episodes}")
+        if self.max_length < 1:
+            raise TactError(f"max_length must be >= 1 [steps], got {self.max_length}")
+
+    def validate_features(self) -> None:
+        """Require an ``action`` output feature (the replayed vector)."""
+        if ACTION not in self.output_features or self.output_features[ACTION].type is not FeatureType.ACTION:
+            raise TactError(
+                f"the replay policy needs an '{ACTION}' output feature; got {sorted(self.output_features)}"
+            )
+
+    @property
+    def observation_delta_indices(self) -> None:
+        return None
+
+    @property
+    def action_delta_indices(self) -> None:
+        return None
+
+    @property
+    def reward_delta_indices(self) -> None:
+        return None
+
+    def get_optimizer_preset(self) -> AdamConfig:
+        # Required by the base class; Replay has no parameters and is never trained.
+        return AdamConfig(lr=0.0)
+
+    def get_scheduler_preset(self) -> None:
+        return None

@@ -1,0 +1,131 @@
+"""The study runner: a tiny preset end to end (outputs and schema), resume, torn lines, plots from a fixture."""
+
+from __future__ import annotations
+
+import csv
+import json
+import subprocess
+
+import pytest
+
+from lerobot_tact import study_plots
+from lerobot_tact.errors import TactError
+from lerobot_tact.study import CONDITIONS, PRESETS, Preset, Study, episode_subset, markdown, summarize
+
+TINY = Preset(
+    name="tiny",
+    policies=("tact", "replay"),
+    conditions=("baseline", "texture_checker_red"),
+    positions=(0.0, 0.1),
+    train_positions=(0.0,),
+    episodes_per_position=1,
+    steps=2,
+    batch_size=2,
+    size="tiny",
+    max_episode_steps=3,
+)
+
+TRIAL_FIELDS = {"policy", "condition", "p", "seed", "preset", "success", "fall", "failure_reason", "steps"}
+
+
+@pytest.fixture(scope="module")
+def tiny_study(tmp_path_factory):
+    out = tmp_path_factory.mktemp("study")
+    logs = []
+    Study(TINY, out, log=logs.append).run()
+    return out, logs
+
+
+def _records(out):
+    return [json.loads(line) for line in (out / "trials.jsonl").read_text().splitlines()]
+
+
+def test_tiny_preset_writes_every_output_with_its_schema(tiny_study):
+    out, logs = tiny_study
+    recs = _records(out)
+    assert len(recs) == 2 * 2 * 2  # policies x conditions x positions
+    assert all(set(r) >= TRIAL_FIELDS for r in recs)
+    assert {(r["policy"], r["condition"], r["p"]) for r in recs} == {
+        (pol, c, p) for pol in TINY.policies for c in TINY.conditions for p in TINY.positions
+    }
+    assert all(1 <= r["steps"] <= TINY.max_episode_steps for r in recs)
+    assert all(r["success"] == (r["failure_reason"] == "") for r in recs)
+    with open(out / "summary.csv") as f:
+        rows = list(csv.DictReader(f))
+    assert [(r["policy"], r["condition"]) for r in rows] == [
+        ("tact", "baseline"),
+        ("tact", "texture_checker_red"),
+        ("replay", "baseline"),
+        ("replay", "texture_checker_red"),
+    ]
+    assert all(int(r["trials"]) == 2 for r in rows)
+    md = (out / "results.md").read_text()
+    assert "| policy | baseline | texture_checker_red | falls |" in md and "2 steps" in md
+    for png in ("A_baseline", "E_texture", "per_position"):
+        assert (out / "plots" / f"{png}.png").stat().st_size > 1000
+    assert json.loads((out / "preset.json").read_text())["steps"] == 2
+    trained = out / "train" / "tact" / "checkpoints" / "last"
+    assert json.loads((trained / "training_state" / "training_step.json").read_text())["step"] == 2
+    assert (out / "train" / "replay" / "checkpoints" / "last" / "pretrained_model" / "config.json").is_file()
+
+
+def test_rerun_skips_finished_work_and_reruns_only_a_torn_trial(tiny_study, monkeypatch):
+    out, _ = tiny_study
+    before = _records(out)
+
+    def no_training(*a, **k):
+        raise AssertionError("a finished training run was started again")
+
+    monkeypatch.setattr(subprocess, "call", no_training)
+    logs = []
+    Study(TINY, out, log=logs.append).run(["record", "train", "eval"])
+    assert _records(out) == before
+    assert any("8 trials done, 0 to run" in m for m in logs)
+    # A killed run: the last trial was half written.
+    lines = (out / "trials.jsonl").read_text().splitlines()
+    (out / "trials.jsonl").write_text("\n".join(lines[:-1]) + "\n" + lines[-1][:10])
+    logs.clear()
+    Study(TINY, out, log=logs.append).run(["eval"])
+    assert any("7 trials done, 1 to run" in m for m in logs)
+    after = Study(TINY, out).done_trials()
+    assert len(after) == 8
+
+
+FIXTURE = [
+    {"policy": pol, "condition": cond, "p": p, "seed": 0, "success": ok, "fall": fall, "failure_reason": why}
+    for pol, rate in (("tact", 0.9), ("tact_wo_vision", 0.5), ("replay", 0.2))
+    for cond in CONDITIONS
+    for i, p in enumerate([-0.2 + 0.02 * k for k in range(10)])
+    for ok, fall, why in [(i < 10 * rate, pol == "replay" and i == 9, "" if i < 10 * rate else "fall")]
+]
+
+
+def test_plots_and_tables_from_a_fixed_fixture(tmp_path):
+    paths = study_plots.plot_all(FIXTURE, tmp_path)
+    assert sorted(p.stem for p in paths) == sorted([*study_plots.GROUPS, "per_position"])
+    assert all(p.stat().st_size > 1000 for p in paths)
+    rows = summarize(FIXTURE)
+    tact = next(r for r in rows if r["policy"] == "tact" and r["condition"] == "baseline")
+    assert (tact["trials"], tact["successes"], tact["success_rate"], tact["falls"]) == (10, 9, 0.9, 0)
+    replay = [r for r in rows if r["policy"] == "replay"]
+    assert all(r["falls"] == 1 for r in replay)
+    md = markdown(PRESETS["quick"], rows, FIXTURE, paths, tmp_path)
+    assert "| tact | 90 (9/10) |" in md and f"| {len(CONDITIONS)}/{10 * len(CONDITIONS)} |" in md
+
+
+def test_data_subsets_are_the_first_demos_of_each_position():
+    eps = [{"episode_index": i, "box_position": [-0.1, 0.0, 0.1][i // 10]} for i in range(30)]
+    assert episode_subset(eps, 1.0, (-0.1, 0.0, 0.1)) == list(range(30))
+    assert episode_subset(eps, 0.2, (-0.1, 0.0, 0.1)) == [0, 1, 10, 11, 20, 21]
+    assert episode_subset(eps, 0.01, (0.0,)) == [10]  # never empty
+
+
+def test_preset_and_study_errors(tmp_path):
+    with pytest.raises(TactError, match="unknown policies"):
+        Preset(name="x", policies=("act",), conditions=("baseline",))
+    with pytest.raises(TactError, match="unknown conditions"):
+        Preset(name="x", policies=("tact",), conditions=("night",))
+    with pytest.raises(TactError, match="jobs"):
+        Study(TINY, tmp_path, jobs=0)
+    with pytest.raises(TactError, match="unknown stages"):
+        Study(TINY, tmp_path).run(["fly"])
