@@ -1,10 +1,10 @@
 """The whole-body controller: the lower layer of the paper (Fig. 3), one object run every 2 ms tick.
 
-Per tick, in order: (1) retargeted arm targets (the latest action, mapped once when it arrives) pass through the
-first-order lag (tau 0.16 s); (2) the tactile admittance shifts the wrist/forearm targets along the skin normal;
-(3) the walking controller (footsteps -> ZMP reference -> preview control -> DCM feedback -> foot damping) gives
-the CoM and sole targets from the measured CoM and ankle wrenches; (4) mink IK turns all targets into joint
-angles, which go to the PD position actuators.
+Per tick, in order: (1) retargeted arm targets (the latest action, mapped once when it arrives) pass through
+the first-order lag (tau 0.16 s); (2) the tactile admittance shifts the wrist/forearm targets along the skin
+normal; (3) the walking controller (footsteps -> ZMP reference -> preview control -> DCM feedback -> foot
+damping) gives the CoM and sole targets from the measured CoM and ankle wrenches; (4) mink IK turns all
+targets into joint angles, which go to the PD position actuators.
 
 The controller knows nothing of the env: it reads an ``MjData`` of a model that contains the robot (with the
 names in ``lerobot_tact.envs.names``) and returns the actuator targets.
@@ -33,7 +33,8 @@ IK_BACKENDS = {"fast": FastWholeBodyIK, "mink": WholeBodyIK}
 
 WRIST_FRAME_OFFSET = np.array([[0.0, 0.0, -1.0], [0.0, 1.0, 0.0], [1.0, 0.0, 0.0]])
 """Rotation from the human wrist-tracker convention (x along the forearm, pointing away from the elbow) to the
-robot's wrist site frame (its -z runs along the forearm, away from the elbow): ``R_site = R_wrist @ offset``."""
+robot's wrist site frame (its -z runs along the forearm, away from the elbow):
+``R_site = R_wrist @ offset``."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -44,12 +45,14 @@ class WholeBodyControllerParams:
         dt: control period [s] (500 Hz in the paper).
         lag_tau: time constant of the first-order lag on the arm targets [s].
         admittance: tactile admittance parameters (``enabled=False`` switches it off).
-        admittance_period: how often the admittance reads the skin wrenches [s] (the e-skin samples at ~50 Hz).
+        admittance_period: how often the admittance reads the skin wrenches [s] (the e-skin samples at
+            ~50 Hz).
         ik: IK task weights.
-        walking: walking controller parameters (default: BWC's, robot mass from the model, measured_com_tau 0).
+        walking: walking controller parameters (default: BWC's, robot mass from the model,
+            measured_com_tau 0).
         mirror: left-right inversion in the retargeting (the paper used it).
-        ik_backend: ``"fast"`` (:class:`~lerobot_tact.controllers.fast_ik.FastWholeBodyIK`, the same QP as mink's,
-            assembled from MuJoCo Jacobians, ~3x faster; tested equal to mink to 1e-12) or ``"mink"``
+        ik_backend: ``"fast"`` (:class:`~lerobot_tact.controllers.fast_ik.FastWholeBodyIK`, the same QP as
+            mink's, assembled from MuJoCo Jacobians, ~3x faster; tested equal to mink to 1e-12) or ``"mink"``
             (:class:`~lerobot_tact.controllers.whole_body_ik.WholeBodyIK`, mink's tasks and limits).
     """
 
@@ -184,9 +187,10 @@ class WholeBodyController:
         com = ik_data.subtree_com[1].copy()
         wp = self.params.walking
         if wp is None:
-            # measured_com_tau = 0: the CoM target restarts from the measured state every tick. With a lag on the
-            # measurement the DCM correction and the stiff position-controlled CoM fought each other and the robot
-            # fell backwards as soon as the arms reached forward (measured: fall at 1.5 s vs. stable).
+            # measured_com_tau = 0: the CoM target restarts from the measured state every tick. With a lag on
+            # the measurement the DCM correction and the stiff position-controlled CoM fought each other and
+            # the robot fell backwards as soon as the arms reached forward (measured: fall at 1.5 s vs.
+            # stable).
             wp = WalkingControllerParams(mass=float(self.ik_model.body_subtreemass[1]), measured_com_tau=0.0)
         self.walking = WalkingController(
             wp, com[2] - min(f[0][2] for f in feet.values()), feet, self.params.dt, com_pos=com

@@ -1,4 +1,7 @@
-"""LeRobot ``EnvConfig`` for the box envs, registered as ``kaleido_box`` (``lerobot-eval --env.type=kaleido_box``)."""
+"""LeRobot ``EnvConfig`` for the box envs, registered as ``kaleido_box``.
+
+Selected with ``lerobot-eval --env.type=kaleido_box``.
+"""
 
 from __future__ import annotations
 
@@ -77,14 +80,17 @@ class KaleidoBoxEnvConfig(EnvConfig):
 
     @property
     def package_name(self) -> str:
+        """Package LeRobot imports if ``gym_id`` is not yet registered: the gym namespace ``lerobot_tact``."""
         return NAMESPACE
 
     @property
     def gym_id(self) -> str:
+        """Gym id LeRobot passes to ``gym.make``: ``lerobot_tact/<task>``."""
         return f"{NAMESPACE}/{self.task}"
 
     @property
     def gym_kwargs(self) -> dict:
+        """Keyword arguments LeRobot passes to ``gym.make``: this config's env options and episode length."""
         return {
             "tactile_mode": self.tactile_mode,
             "image_size": (self.image_height, self.image_width),

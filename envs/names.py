@@ -1,4 +1,7 @@
-"""Names of the model elements the code uses (one place; a test checks they all exist in the compiled scene)."""
+"""Names of the model elements the code uses, in one place.
+
+A test checks they all exist in the compiled scene.
+"""
 
 from __future__ import annotations
 

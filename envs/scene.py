@@ -30,8 +30,9 @@ BOX_X = 0.40
 """x of the box centre [m]: its top edge is within hand reach of the standing robot."""
 
 REORIENT_BOX_SIZE = (0.12, 0.28, 0.34)
-"""Reorientation box (depth x, width y, height z) [m]: upright, taller than deep, so tipping it 90 degrees over
-its far bottom edge lays it on its back (it tips past 19 degrees); its top edge is at the robot's chest height."""
+"""Reorientation box (depth x, width y, height z) [m]: upright, taller than deep, so tipping it 90 degrees
+over its far bottom edge lays it on its back (it tips past 19 degrees); its top edge is at the robot's
+chest height."""
 
 REORIENT_BOX_MASS = 1.0
 """Reorientation box mass [kg] (a light cardboard box)."""
@@ -122,7 +123,8 @@ REST_ARM_JOINTS = {
     "wrist_pitch": 0.0,
     "wrist_roll": 0.0,
 }
-"""Left-arm rest posture [rad] (the right arm is its mirror): arms down and slightly out, clear of the torso."""
+"""Left-arm rest posture [rad] (the right arm is its mirror):
+arms down and slightly out, clear of the torso."""
 
 _MIRRORED_ARM = ("shoulder_roll", "shoulder_yaw", "wrist_yaw", "wrist_roll")
 

@@ -2,17 +2,17 @@
 
 Three signals per the real e-skin and the controllers' needs:
 
-* **Touch** (dense, per cell): MuJoCo's native ``tactile`` sensor on one taxel mesh per patch whose vertices are the
-  cell centres moved ``TAXEL_OFFSET`` outward along the cell normal. A taxel reads the depth by which it lies inside
-  the touching object, so a cell reads about ``TAXEL_OFFSET`` as soon as the object meets the skin surface over it
-  and more as the soft object is pressed deeper. Unit of the touch intensity: **millimetres of virtual
-  indentation** (0 = no contact). MuJoCo resolves a contact into a few points; the taxels give the contact *area*
-  (28 of 30 cells under a pressed box face, not 4). The sensor is evaluated only while the cell's body has a
-  contact, at no measurable cost.
-* **Proximity** (per cell, once per env step): a ray along the outward normal (``mj_ray``), robot geoms excluded,
-  mapped to ``1 - distance / PROXIMITY_RANGE`` clipped to [0, 1] (1 at contact, 0 beyond the range).
-* **Patch wrench** (force-true, for admittance, balance and crush detection): the sum of MuJoCo's contact forces on
-  the robot's skin-bearing links, each contact attributed to the patch of its nearest cell.
+* **Touch** (dense, per cell): MuJoCo's native ``tactile`` sensor on one taxel mesh per patch whose vertices
+  are the cell centres moved ``TAXEL_OFFSET`` outward along the cell normal. A taxel reads the depth by which
+  it lies inside the touching object, so a cell reads about ``TAXEL_OFFSET`` as soon as the object meets the
+  skin surface over it and more as the soft object is pressed deeper. Unit of the touch intensity:
+  **millimetres of virtual indentation** (0 = no contact). MuJoCo resolves a contact into a few points; the
+  taxels give the contact *area* (28 of 30 cells under a pressed box face, not 4). The sensor is evaluated
+  only while the cell's body has a contact, at no measurable cost.
+* **Proximity** (per cell, once per env step): a ray along the outward normal (``mj_ray``), robot geoms
+  excluded, mapped to ``1 - distance / PROXIMITY_RANGE`` clipped to [0, 1] (1 at contact, 0 beyond the range).
+* **Patch wrench** (force-true, for admittance, balance and crush detection): the sum of MuJoCo's contact
+  forces on the robot's skin-bearing links, each contact attributed to the patch of its nearest cell.
 """
 
 from __future__ import annotations
@@ -189,7 +189,10 @@ class Skin:
         return np.maximum(self._touch, 0.0) * 1000.0
 
     def proximity(self, data: mujoco.MjData) -> np.ndarray:
-        """(N,) proximity intensity in [0, 1]: 1 at contact, 0 beyond ``proximity_range``; robot geoms ignored."""
+        """(N,) proximity intensity in [0, 1]: 1 at contact, 0 beyond ``proximity_range``.
+
+        Robot geoms are ignored.
+        """
         pos, nrm = self.cell_frames(data)
         r = self.proximity_range
         start = pos - PROXIMITY_RAY_START * nrm
@@ -200,7 +203,7 @@ class Skin:
         return self._prox.copy()
 
     def read(self, data: mujoco.MjData, mode: str = "touch_proximity") -> np.ndarray:
-        """The tactile observation: (326,) touch then proximity, or (163,) touch in ``touch`` mode, float32."""
+        """The tactile observation: (326,) touch then proximity or (163,) touch in ``touch`` mode, float32."""
         if mode not in TACTILE_MODES:
             raise TactError(f"unknown tactile mode {mode!r}; valid: {', '.join(TACTILE_MODES)}")
         touch = self.touch(data)

@@ -1,10 +1,10 @@
 """The e-skin layout: 163 hexagonal cells in 11 patches on chest, upper arms, forearms and wrists.
 
-Pure geometry, no MuJoCo: the layout is a table of cells (name, patch, body, position and outward unit normal in
-the body frame) plus the neighbour graph TACT-GCN uses. Cells sit on a true hexagonal lattice (row spacing
-``sqrt(3)/2`` of the pitch, odd rows shifted by half a pitch) wrapped around the limb capsules or laid flat on the
-chest. Each limb segment is one lattice; patches split it by rows, so neighbours cross patch borders on the same
-limb, as on the real sheet-shaped e-skin.
+Pure geometry, no MuJoCo: the layout is a table of cells (name, patch, body, position and outward unit normal
+in the body frame) plus the neighbour graph TACT-GCN uses. Cells sit on a true hexagonal lattice (row spacing
+``sqrt(3)/2`` of the pitch, odd rows shifted by half a pitch) wrapped around the limb capsules or laid flat on
+the chest. Each limb segment is one lattice; patches split it by rows, so neighbours cross patch borders on
+the same limb, as on the real sheet-shaped e-skin.
 
 Cell counts match the real RHP7 Kaleido (163 cells, 11 patches): chest 45, upper arms 2 x (15 + 10), forearms
 2 x (12 + 12), wrists 2 x 10. The cell order is fixed: chest, then the left arm (upper arm a, b, forearm a, b,

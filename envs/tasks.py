@@ -40,8 +40,8 @@ LIFT_HOLD_TIME = 3.0
 
 CRUSH_FORCE = 80.0
 CRUSH_TIME = 0.3
-"""A fragile box is crushed when the robot squeezes it with more than this total normal force [N] for longer than
-this [s] (holding 0.4 kg with friction 0.9 needs about 5 N)."""
+"""A fragile box is crushed when the robot squeezes it with more than this total normal force [N] for longer
+than this [s] (holding 0.4 kg with friction 0.9 needs about 5 N)."""
 
 
 @dataclasses.dataclass
@@ -51,7 +51,8 @@ class TaskStatus:
     Attributes:
         success: the task is accomplished.
         failed: the episode cannot succeed any more (a reason is given).
-        reason: failure reason (``fall``, ``box_off_table``, ``lifted_clear``, ``dropped``, ``crushed``) or "".
+        reason: failure reason (``fall``, ``box_off_table``, ``lifted_clear``, ``dropped``,
+            ``crushed``) or "".
         flags: task flags for ``info`` (``box_tilt`` [deg], ``dropped``, ``crushed``, ...).
         rewards: reward terms; the env reward is their sum.
     """

@@ -1,13 +1,13 @@
-"""Record scripted teleoperation into a LeRobotDataset (v3), with LeRobot's own create / add_frame / save_episode.
+"""Record scripted teleoperation into a LeRobotDataset (v3), with LeRobot's own create/add_frame/save_episode.
 
-Interruption-safe by construction: each episode is buffered in memory and written with ``save_episode`` only when
-it is complete and kept, so Ctrl-C or a crash loses at most the episode in flight; ``finalize`` runs in a
+Interruption-safe by construction: each episode is buffered in memory and written with ``save_episode`` only
+when it is complete and kept, so Ctrl-C or a crash loses at most the episode in flight; ``finalize`` runs in a
 ``finally``. Re-running the same command resumes the dataset (``LeRobotDataset.resume``) and fills each box
 position up to the requested count, using the per-episode metadata file to know what is there.
 
 Stored with the dataset (``meta/``): ``skin_layout.json`` (cell positions, normals, patch ids, neighbours: the
-graph TACT-GCN reads) and ``tact_episodes.jsonl`` (per saved episode: index, box position/size/texture, operator
-seed, steps, success).
+graph TACT-GCN reads) and ``tact_episodes.jsonl`` (per saved episode: index, box position/size/texture,
+operator seed, steps, success).
 """
 
 from __future__ import annotations
@@ -96,6 +96,34 @@ def frame_from_obs(obs: dict, action: np.ndarray, task: str) -> dict:
     }
 
 
+def open_dataset(repo_id: str, root: pathlib.Path, features: dict, layout, video: bool = True):
+    """Resume the LeRobotDataset at ``root``, or create it (an existing non-dataset folder is refused).
+
+    Also writes the skin layout next to the dataset's metadata (``meta/skin_layout.json``).
+    """
+    from lerobot.datasets.lerobot_dataset import LeRobotDataset
+
+    root = pathlib.Path(root)
+    if (root / "meta" / "info.json").exists():
+        ds = LeRobotDataset.resume(repo_id, root=root)
+    else:
+        if root.exists() and any(root.iterdir()):
+            raise TactError(f"{root} exists but is not a LeRobotDataset; choose another --root")
+        if root.exists():
+            root.rmdir()
+        ds = LeRobotDataset.create(
+            repo_id, FPS, features, root=root, robot_type="kaleido_standin", use_videos=video
+        )
+    (root / "meta" / SKIN_LAYOUT_FILE).write_text(json.dumps(layout.to_dict()))
+    return ds
+
+
+def append_episode_meta(root: pathlib.Path, entry: dict) -> None:
+    """Append one episode's metadata line to ``meta/tact_episodes.jsonl``."""
+    with (pathlib.Path(root) / "meta" / EPISODES_META).open("a") as f:
+        f.write(json.dumps(entry) + "\n")
+
+
 def record(
     task: str,
     positions: list[float],
@@ -132,7 +160,6 @@ def record(
         The run summary.
     """
     import gymnasium as gym
-    from lerobot.datasets.lerobot_dataset import LeRobotDataset
     from lerobot.utils.constants import HF_LEROBOT_HOME
     from tqdm import tqdm
 
@@ -149,18 +176,7 @@ def record(
     env = gym.make(gym_id(task), tactile_mode=tactile_mode, max_episode_steps=max_steps, **(env_kwargs or {}))
     base = env.unwrapped
     features = dataset_features(tactile_mode, obs_shape(base), video)
-    if (root_path / "meta" / "info.json").exists():
-        ds = LeRobotDataset.resume(repo_id, root=root_path)
-    else:
-        if root_path.exists() and any(root_path.iterdir()):
-            raise TactError(f"{root_path} exists but is not a LeRobotDataset; choose another --root")
-        if root_path.exists():
-            root_path.rmdir()
-        ds = LeRobotDataset.create(
-            repo_id, FPS, features, root=root_path, robot_type="kaleido_standin", use_videos=video
-        )
-    meta_path = root_path / "meta" / EPISODES_META
-    (root_path / "meta" / SKIN_LAYOUT_FILE).write_text(json.dumps(base.layout.to_dict()))
+    ds = open_dataset(repo_id, root_path, features, base.layout, video)
     done = _read_meta(root_path)
     # Trust only episodes that made it into the dataset (a crash between save and metadata write loses one).
     done = [e for e in done if e["episode_index"] < ds.meta.total_episodes]
@@ -209,8 +225,7 @@ def record(
                         "success": ok,
                         "failure_reason": info.get("failure_reason", ""),
                     }
-                    with meta_path.open("a") as f:
-                        f.write(json.dumps(entry) + "\n")
+                    append_episode_meta(root_path, entry)
                     have.append(entry)
                     summary.kept += 1
                     stats["kept"] += 1

@@ -1,4 +1,4 @@
-"""``lerobot-tact skin-demo``: stand the robot, press the box against its forearms and chest, and picture the skin.
+"""``lerobot-tact skin-demo``: stand the robot, press the box on its forearms and chest, and picture the skin.
 
 MuJoCo physics all the way: the robot holds the ``stand`` keyframe with its PD position actuators alone
 (no balance controller yet) while its arm targets move from the rest posture to a hug posture; the box is

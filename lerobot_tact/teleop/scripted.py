@@ -1,10 +1,10 @@
 """Scripted operators: reproducible virtual teleoperators that produce *human* tracker poses.
 
 A scripted operator plans the robot's elbow/wrist motion in the robot's waist (pelvis) frame from what a human
-operator sees (the true box pose), then turns the plan into the human arm poses that would produce it through the
-env's own retargeting (``Retargeter.inverse_map``: the same calibration and mirroring a real operator goes
-through; the env then applies the 0.16 s lag). The recorded action is therefore exactly what the paper records:
-the human's elbow and wrist poses relative to the human waist.
+operator sees (the true box pose), then turns the plan into the human arm poses that would produce it through
+the env's own retargeting (``Retargeter.inverse_map``: the same calibration and mirroring a real operator goes
+through; the env then applies the 0.16 s lag). The recorded action is therefore exactly what the paper
+records: the human's elbow and wrist poses relative to the human waist.
 
 Human-like variation comes from the operator's ``np.random.Generator``: per-episode timing jitter and path
 offsets, and tracker noise on every sample.
@@ -33,7 +33,7 @@ def _smooth(u: float) -> float:
 def elbow_position(
     shoulder: np.ndarray, wrist: np.ndarray, upper: float, fore: float, side: str
 ) -> np.ndarray:
-    """Elbow on the two-sphere circle between shoulder and wrist, dropped down and out (a natural arm pose)."""
+    """Elbow on the two-sphere circle between shoulder and wrist, dropped down and out: a natural arm pose."""
     d = wrist - shoulder
     dist = float(np.clip(np.linalg.norm(d), 1e-6, upper + fore - 1e-4))
     u = d / np.linalg.norm(d)
@@ -60,12 +60,12 @@ class ReorientPlan:
 
 
 class ReorientOperator:
-    """Virtual operator for ``KaleidoBoxReorient``: reach the box's near face, push its top edge over, withdraw.
+    """Virtual operator for ``KaleidoBoxReorient``: reach the near face, push the top edge over, withdraw.
 
     Phases: approach (arms up in front of the box), contact (hands on the near face just below the top edge),
     tilt (push forward and slightly up along the tipping arc until the box is past its tipping angle; the box
-    pivots on its far bottom edge and stays on the table), withdraw (arms back to rest while the box settles on
-    its back).
+    pivots on its far bottom edge and stays on the table), withdraw (arms back to rest while the box settles
+    on its back).
 
     Args:
         env: the (unwrapped) ``KaleidoBoxEnv`` whose controller's retargeter and robot arm models are used.
@@ -153,7 +153,7 @@ class ReorientOperator:
         return ArmTargets(**sides)
 
     def act(self, t: float) -> np.ndarray:
-        """The human action (26,) at time ``t``: the plan through the inverse retargeting, plus tracker noise."""
+        """The human action (26,) at time ``t``: the plan through inverse retargeting, plus tracker noise."""
         targets = self.robot_targets(t)
         action = self.env.controller.retargeter.inverse_map(targets)
         noise = np.zeros_like(action)

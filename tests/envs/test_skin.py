@@ -91,7 +91,8 @@ def test_pressed_patch_alone_responds_densely(chest_press):
     active = np.flatnonzero(touch > 0)
     patches = {LAYOUT.patch_ids[i] for i in active}
     assert patches == {LAYOUT.patch_names.index("chest")}
-    # A 10 cm x 10 cm face over a 3.8 cm pitch lattice covers about 7-9 cells: far more than MuJoCo's 4 points.
+    # A 10 cm x 10 cm face over a 3.8 cm pitch lattice covers about 7-9 cells:
+    # far more than MuJoCo's 4 points.
     assert len(active) >= 6, len(active)
     assert touch[active].min() >= 0.5 * TAXEL_OFFSET * 1000
 
