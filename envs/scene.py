@@ -26,7 +26,7 @@ TABLE_SIZE = (0.70, 1.20)
 TABLE_NEAR_EDGE_X = 0.26
 """x of the table's near edge [m]: just clear of the robot's knees."""
 
-BOX_X = 0.40
+BOX_X = 0.35
 """x of the box centre [m]: its top edge is within hand reach of the standing robot."""
 
 REORIENT_BOX_SIZE = (0.12, 0.28, 0.34)

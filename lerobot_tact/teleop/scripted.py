@@ -24,6 +24,9 @@ TRACKER_NOISE = 0.002
 
 SIDE_NAMES = {"l": "left", "r": "right"}
 
+PUSH_EXTRA_TIME = 1.5
+"""How long the operator keeps pushing past the planned push time while the box has not tipped over [s]."""
+
 
 def _smooth(u: float) -> float:
     u = min(max(u, 0.0), 1.0)
@@ -54,7 +57,8 @@ class ReorientPlan:
     t_push: float
     t_withdraw: float
     hand_gap: float
-    height_below_top: float
+    reach_over: float
+    press_depth: float
     push_depth: float
     offset: np.ndarray
 
@@ -62,18 +66,18 @@ class ReorientPlan:
 class ReorientOperator:
     """Virtual operator for ``KaleidoBoxReorient``: reach the near face, push the top edge over, withdraw.
 
-    Phases: approach (arms up in front of the box), contact (hands on the near face just below the top edge),
-    tilt (push forward and slightly up along the tipping arc until the box is past its tipping angle; the box
-    pivots on its far bottom edge and stays on the table), withdraw (arms back to rest while the box settles
-    on its back).
+    Phases: approach (wrists above the box's near top edge), contact (the skin on the wrists' undersides
+    pressed onto the top face just past the near edge), tilt (drag the top forward and slightly up along the
+    tipping arc until the box is past its tipping angle; the box pivots on its far bottom edge and stays on the
+    table), withdraw (arms back to rest while the box settles on its side).
 
     Args:
         env: the (unwrapped) ``KaleidoBoxEnv`` whose controller's retargeter and robot arm models are used.
         rng: source of the human variation.
     """
 
-    HAND_LENGTH = 0.11
-    """Wrist site to finger tips [m]."""
+    WRIST_SKIN_RADIUS = 0.044
+    """Wrist capsule radius plus the taxel offset: the skin surface's distance from the wrist axis [m]."""
 
     def __init__(self, env, rng: np.random.Generator):
         self.env = env
@@ -93,11 +97,13 @@ class ReorientOperator:
             t_push=t_push,
             t_withdraw=t_push + 2.0 * jit(),
             hand_gap=float(rng.uniform(0.06, 0.09)),
-            height_below_top=float(rng.uniform(0.03, 0.06)),
-            push_depth=float(rng.uniform(0.16, 0.20)),
+            reach_over=float(rng.uniform(0.07, 0.10)),
+            press_depth=float(rng.uniform(0.004, 0.010)),
+            push_depth=float(rng.uniform(0.20, 0.24)),
             offset=rng.normal(0.0, 0.01, size=3),
         )
         self._pushed = False
+        self._box0 = None
         self._last_wrist: dict[str, np.ndarray] = {}
         self._withdraw_from: dict | None = None
 
@@ -119,6 +125,9 @@ class ReorientOperator:
         pl = self.plan
         ctrl = self.env.controller
         centre, half, tilt = self._box_in_pelvis()
+        if self._box0 is None:  # plan from the box as first seen; it moves once touched
+            self._box0 = (centre.copy(), half.copy())
+        centre, half = self._box0
         near_x = centre[0] - half[0]
         top_z = centre[2] + half[2]
         rest = ctrl.retargeter.map(ctrl.rest_action)
@@ -131,22 +140,35 @@ class ReorientOperator:
             sh = np.asarray(arm.shoulder)
             ysign = 1.0 if s == "l" else -1.0
             y = centre[1] + ysign * pl.hand_gap
-            pre = np.array([near_x - self.HAND_LENGTH - 0.08, y, top_z - pl.height_below_top]) + pl.offset
-            touch = pre + np.array([0.08 + 0.005, 0.0, 0.0])
-            pushed = touch + np.array([pl.push_depth, 0.0, 0.04])
+            # The wrists' undersides (skin) land on the top face just past the near edge, pressed a little
+            # into the sponge, then drag the top forward and up along the tipping arc of the near top edge.
+            touch = np.array([near_x + pl.reach_over, y, top_z + self.WRIST_SKIN_RADIUS - pl.press_depth])
+            touch = touch + pl.offset
+            pre = touch + np.array([0.0, 0.0, 0.06])
+            high = np.array([near_x - 0.10, y, top_z + 0.14]) + pl.offset  # over the near edge, clear of the box
+            pushed = touch + np.array([pl.push_depth, 0.0, 0.015])
             rest_w = rest.side(side).wrist
-            if t < pl.t_approach:
-                w = rest_w + _smooth(t / pl.t_approach) * (pre - rest_w)
+            if t < pl.t_approach / 2:
+                w = rest_w + _smooth(2 * t / pl.t_approach) * (high - rest_w)
+            elif t < pl.t_approach:
+                w = high + _smooth(2 * t / pl.t_approach - 1) * (pre - high)
             elif t < pl.t_contact:
                 w = pre + _smooth((t - pl.t_approach) / (pl.t_contact - pl.t_approach)) * (touch - pre)
-            elif t < pl.t_push and not self._pushed:
-                w = touch + _smooth((t - pl.t_contact) / (pl.t_push - pl.t_contact)) * (pushed - touch)
+            elif not self._pushed and t < pl.t_push + PUSH_EXTRA_TIME:
+                # Keep pushing along the same line until the box is past its tipping angle (a human would).
+                u = (t - pl.t_contact) / (pl.t_push - pl.t_contact)
+                w = touch + (_smooth(u) if u <= 1.0 else u) * (pushed - touch)
             else:
                 if self._withdraw_from is None:
                     self._withdraw_from = {"t": t}
                 t0 = self._withdraw_from["t"]
                 start = self._withdraw_from.setdefault(s, self._last_wrist.get(s, touch))
-                w = start + _smooth((t - t0) / (pl.t_withdraw - pl.t_push)) * (rest_w - start)
+                lifted = start + np.array([0.0, 0.0, 0.12])  # lift off first: never drag the box back
+                u = (t - t0) / (pl.t_withdraw - pl.t_push)
+                if u < 0.4:
+                    w = start + _smooth(u / 0.4) * (lifted - start)
+                else:
+                    w = lifted + _smooth((u - 0.4) / 0.6) * (rest_w - lifted)
             self._last_wrist[s] = w
             elbow = elbow_position(sh, w, arm.upper_arm_length, arm.forearm_length, s)
             sides[side] = ArmTarget(elbow=elbow, wrist=w, wrist_rot=np.eye(3), gripper_opening=np.array(1.0))

@@ -77,3 +77,41 @@ def test_resume_fills_up_without_duplicates(recorded):
     meta = [json.loads(line) for line in (root / "meta" / EPISODES_META).read_text().splitlines()]
     assert [m["episode_index"] for m in meta] == [0, 1, 2]
     assert len({m["operator_seed"] for m in meta}) == 3
+
+
+def test_plain_act_trains_on_the_recording_unchanged(recorded, tmp_path):
+    """LeRobot's own ACT (not our policy) trains 2 steps on the recorded dataset and saves a checkpoint."""
+    import os
+    import subprocess
+    import sys
+
+    root, _ = recorded
+    out = tmp_path / "act"
+    cmd = [
+        sys.executable,
+        "-m",
+        "lerobot.scripts.lerobot_train",
+        "--policy.type=act",
+        "--policy.dim_model=32",
+        "--policy.dim_feedforward=64",
+        "--policy.n_heads=2",
+        "--policy.chunk_size=5",
+        "--policy.n_action_steps=5",
+        "--policy.pretrained_backbone_weights=null",
+        "--policy.push_to_hub=false",
+        "--policy.device=cpu",
+        "--dataset.repo_id=local/test_rec",
+        f"--dataset.root={root}",
+        "--batch_size=2",
+        "--steps=2",
+        "--save_freq=2",
+        "--num_workers=0",
+        "--wandb.enable=false",
+        f"--output_dir={out}",
+    ]
+    env = {**os.environ, "HF_HUB_OFFLINE": "1", "HF_LEROBOT_HOME": str(tmp_path / "home")}
+    proc = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr[-4000:]
+    cfg = json.loads((out / "checkpoints" / "last" / "pretrained_model" / "config.json").read_text())
+    assert cfg["type"] == "act"
+    assert cfg["input_features"]["observation.tactile"]["shape"] == [326]  # seen (and ignored) by plain ACT
