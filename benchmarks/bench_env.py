@@ -61,17 +61,20 @@ def main() -> None:
             res[b].append(run(b, args.steps))
     med = {b: {k: statistics.median(x[k] for x in v) for k in v[0]} for b, v in res.items()}
     print(
-        f"{'backend':8} {'controller/tick':>16} {'physics/tick':>13} {'ctrl/phys':>9} {'obs/step':>9} {'env step':>9}"
+        f"{'backend':8} {'controller/tick':>16} {'physics/tick':>13} {'ctrl/phys':>9}"
+        f" {'obs/step':>9} {'env step':>9}"
     )
     for b, x in med.items():
         step_ms = 50 * (x["controller_us"] + x["physics_us"]) / 1e3 + x["obs_ms"]
         print(
-            f"{b:8} {x['controller_us']:13.0f} us {x['physics_us']:10.0f} us {x['controller_us'] / x['physics_us']:9.1f}"
+            f"{b:8} {x['controller_us']:13.0f} us {x['physics_us']:10.0f} us"
+            f" {x['controller_us'] / x['physics_us']:9.1f}"
             f" {x['obs_ms']:6.1f} ms {step_ms:6.1f} ms"
         )
     f, k = med["fast"], med["mink"]
     print(
-        f"controller speed-up fast vs mink: {k['controller_us'] / f['controller_us']:.2f}x (same machine, alternating rounds)"
+        f"controller speed-up fast vs mink: {k['controller_us'] / f['controller_us']:.2f}x"
+        " (same machine, alternating rounds)"
     )
 
 

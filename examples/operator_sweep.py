@@ -49,7 +49,8 @@ def main() -> None:
         )
     train = [r["success"] for r in rows if any(np.isclose(r["p"], q) for q in TRAIN_POSITIONS)]
     print(
-        f"training positions: {sum(train)}/{len(train)}; all 21 positions: {sum(r['success'] for r in rows)}/{len(rows)}"
+        f"training positions: {sum(train)}/{len(train)};"
+        f" all 21 positions: {sum(r['success'] for r in rows)}/{len(rows)}"
     )
     if args.out:
         with open(args.out, "w") as f:

@@ -1,7 +1,7 @@
-"""lerobot_tact: TACT (humanoid whole-body contact manipulation with a tactile modality) as a LeRobot plugin.
+"""lerobot_tact: TACT (humanoid whole-body contact manipulation, tactile modality) as a LeRobot plugin.
 
-Importing this package is light: it registers the ``tact`` and ``replay`` policy configs, the ``kaleido_box`` env
-config and the gym ids, and builds no MuJoCo model and no torch module.
+Importing this package is light: it registers the ``tact`` and ``replay`` policy configs, the ``kaleido_box``
+env config and the gym ids, and builds no MuJoCo model and no torch module.
 """
 
 from lerobot_tact.envs.registration import register_envs

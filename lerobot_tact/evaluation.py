@@ -1,9 +1,9 @@
 """Closed-loop evaluation of a policy checkpoint in the box envs, one trial at a time, in this process.
 
-``lerobot-eval`` evaluates seeds; the paper's study evaluates fixed box positions under named conditions, trial by
-trial, so that a study can be resumed and parallelised per trial. This module runs the same per-step pipeline as
-``lerobot-eval`` (``preprocess_observation`` -> policy preprocessor -> ``select_action`` -> postprocessor ->
-``env.step``) with LeRobot's own loaders, for one env and one trial at a time.
+``lerobot-eval`` evaluates seeds; the paper's study evaluates fixed box positions under named conditions,
+trial by trial, so that a study can be resumed and parallelised per trial. This module runs the same per-step
+pipeline as ``lerobot-eval`` (``preprocess_observation`` -> policy preprocessor -> ``select_action`` ->
+postprocessor -> ``env.step``) with LeRobot's own loaders, for one env and one trial at a time.
 """
 
 from __future__ import annotations
@@ -134,7 +134,7 @@ def run_trial(
 
 
 def _batched(obs: dict) -> dict:
-    """Add the leading batch axis a vector env would give (``preprocess_observation`` expects it for state)."""
+    """Add the leading batch axis a vector env gives (``preprocess_observation`` expects it for state)."""
     out = {}
     for k, v in obs.items():
         out[k] = _batched(v) if isinstance(v, dict) else np.asarray(v)[None]

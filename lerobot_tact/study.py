@@ -1,15 +1,15 @@
-"""The paper's simulation study (appendix, DESIGN §8) as a resumable pipeline: record, train, evaluate, report.
+"""The paper's simulation study (appendix, DESIGN §8) as a resumable pipeline: record, train, eval, report.
 
 Stages, each skipping what is already done under ``out``:
 
-1. **record**: the scripted operator's demonstrations (``lerobot_tact.recording.record``, itself resumable) into
-   ``out/data/<repo>``.
-2. **train**: one ``lerobot-train`` run per (policy, data fraction) into ``out/train/<run>``; a finished run (its
-   last checkpoint at the preset's step count) is skipped, an interrupted one is resumed with ``--resume=true``.
-   Replay is built with ``ReplayPolicy.from_dataset`` (nothing to train).
-3. **eval**: every (policy, condition, position, seed) trial not yet in ``out/trials.jsonl`` runs in closed loop
-   (:mod:`lerobot_tact.evaluation`), ``jobs`` processes in parallel; each finished trial is appended and flushed
-   by the parent process, so a killed run loses only the trials in flight.
+1. **record**: the scripted operator's demonstrations (``lerobot_tact.recording.record``, itself resumable)
+   into ``out/data/<repo>``.
+2. **train**: one ``lerobot-train`` run per (policy, data fraction) into ``out/train/<run>``; a finished run
+   (its last checkpoint at the preset's step count) is skipped, an interrupted one is resumed with
+   ``--resume=true``. Replay is built with ``ReplayPolicy.from_dataset`` (nothing to train).
+3. **eval**: every (policy, condition, position, seed) trial not yet in ``out/trials.jsonl`` runs in closed
+   loop (:mod:`lerobot_tact.evaluation`), ``jobs`` processes in parallel; each finished trial is appended and
+   flushed by the parent process, so a killed run loses only the trials in flight.
 4. **report**: ``summary.csv``, ``results.md`` and the plots (:mod:`lerobot_tact.study_plots`).
 """
 
@@ -21,14 +21,12 @@ import json
 import multiprocessing as mp
 import os
 import pathlib
-import shutil
-import subprocess
-import sys
 import time
 from collections import defaultdict
 from collections.abc import Iterable
 
 from lerobot_tact.errors import TactError
+from lerobot_tact.training import build_replay, checkpoint_dir, lerobot_train, trained_steps
 
 TASK = "KaleidoBoxReorient-v0"
 REPO_ID = "local/kaleido_box_reorient"
@@ -69,7 +67,10 @@ CONDITIONS: dict[str, Condition] = {
     "texture_checker_red": Condition("texture", "red checker", {"texture": "checker_red"}),
     "admittance_off": Condition("admittance", "off", {"admittance": False}),
 }
-"""The paper's conditions (Fig. sim-result C-F); ``baseline`` is data 100 %, size 0 %, sponge, admittance on."""
+"""The paper's conditions (Fig. sim-result C-F).
+
+``baseline`` is data 100 %, size 0 %, sponge, admittance on.
+"""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -105,7 +106,7 @@ class Preset:
     size: str = "cpu_small"
     lr: float = 1e-4
     pretrained_backbone: bool = False
-    max_episode_steps: int = 100
+    max_episode_steps: int = 120
     train_seed: int = 1000
 
     def __post_init__(self):
@@ -123,7 +124,8 @@ class Preset:
 
 
 PRESETS: dict[str, Preset] = {
-    # About 2 hours on 2 CPU cores: four policies, baseline and texture conditions, 2000 steps of a small model.
+    # About 2 hours on 2 CPU cores: four policies, baseline and texture conditions, 2000 steps of a small
+    # model.
     "quick": Preset(
         name="quick",
         policies=("tact", "tact_wo_vision", "tact_wo_tactile", "replay"),
@@ -172,6 +174,7 @@ def trials(preset: Preset) -> list[dict]:
 
 
 def trial_key(t: dict) -> tuple:
+    """The identity of a trial: (policy, condition, position rounded to 4 decimals, seed)."""
     return (t["policy"], t["condition"], round(float(t["p"]), 4), int(t["seed"]))
 
 
@@ -224,6 +227,7 @@ class Study:
         self.log(f"[record] {s.kept} new demonstrations ({s.rejected} rejected) in {s.seconds:.0f} s")
 
     def episodes(self) -> list[dict]:
+        """The recorded demonstrations' metadata (``meta/tact_episodes.jsonl``), one dict per episode."""
         path = self.data_root / "meta" / "tact_episodes.jsonl"
         if not path.is_file():
             raise TactError(f"no demonstrations at {self.data_root}: run the record stage first")
@@ -232,7 +236,7 @@ class Study:
     # -------------------------------------------------------------- train
     def checkpoint(self, run: str) -> pathlib.Path:
         """The final checkpoint folder of a training run."""
-        return self.out / "train" / run / "checkpoints" / "last" / "pretrained_model"
+        return checkpoint_dir(self.out / "train" / run)
 
     def train(self) -> None:
         """Train (or resume, or skip) every run of the preset."""
@@ -249,19 +253,14 @@ class Study:
             self.log(f"[train] {run}: {len(ids)} demonstrations, {time.perf_counter() - t0:.0f} s")
 
     def _finished(self, run: str) -> bool:
-        ckpt = self.checkpoint(run)
         if POLICIES[train_runs(self.preset)[run][0]] is None:
-            return (ckpt / "config.json").is_file()
-        step_file = ckpt.parent / "training_state" / "training_step.json"
-        return step_file.is_file() and json.loads(step_file.read_text())["step"] >= self.preset.steps
+            return (self.checkpoint(run) / "config.json").is_file()
+        return trained_steps(self.out / "train" / run) >= self.preset.steps
 
-    def train_command(self, run: str, policy: str, episodes: list[int]) -> list[str]:
-        """The ``lerobot-train`` command line of a run (stored with the results)."""
+    def train_args(self, policy: str, episodes: list[int]) -> list[str]:
+        """The ``lerobot-train`` arguments of a run (``--steps`` and ``--output_dir`` are added when run)."""
         p = self.preset
         return [
-            sys.executable,
-            "-m",
-            "lerobot.scripts.lerobot_train",
             *POLICIES[policy],
             f"--policy.size={p.size}",
             f"--policy.optimizer_lr={p.lr}",
@@ -273,49 +272,23 @@ class Study:
             f"--dataset.root={self.data_root}",
             f"--dataset.episodes=[{','.join(map(str, episodes))}]",
             f"--batch_size={p.batch_size}",
-            f"--steps={p.steps}",
             f"--save_freq={max(1, min(p.steps, 1000))}",
             f"--log_freq={max(1, min(p.steps, 100))}",
             f"--seed={p.train_seed}",
             "--num_workers=1",
             "--wandb.enable=false",
-            f"--output_dir={self.out / 'train' / run}",
         ]
 
     def _lerobot_train(self, run: str, policy: str, episodes: list[int]) -> None:
-        run_dir = self.out / "train" / run
-        last = run_dir / "checkpoints" / "last" / "pretrained_model"
-        if (last / "train_config.json").is_file():
-            cmd = [
-                sys.executable,
-                "-m",
-                "lerobot.scripts.lerobot_train",
-                f"--config_path={last / 'train_config.json'}",
-                "--resume=true",
-            ]
-        else:
-            if run_dir.exists():  # started but never checkpointed: nothing to resume
-                shutil.rmtree(run_dir)
-            cmd = self.train_command(run, policy, episodes)
-        run_dir.parent.mkdir(parents=True, exist_ok=True)
-        log_path = self.out / "train" / f"{run}.log"
-        env = dict(os.environ, HF_HUB_OFFLINE=os.environ.get("HF_HUB_OFFLINE", "1"))
-        with open(log_path, "a") as log:
-            log.write(" ".join(cmd) + "\n")
-            log.flush()
-            rc = subprocess.call(cmd, stdout=log, stderr=subprocess.STDOUT, env=env)
-        if rc != 0:
-            raise TactError(f"lerobot-train for {run} failed with exit status {rc}; see {log_path}")
+        lerobot_train(
+            self.out / "train" / run,
+            self.train_args(policy, episodes),
+            self.preset.steps,
+            self.out / "train" / f"{run}.log",
+        )
 
     def _build_replay(self, run: str, episodes: list[int]) -> None:
-        from lerobot_tact.policies.replay.modeling_replay import ReplayPolicy
-        from lerobot_tact.policies.replay.processor_replay import make_replay_pre_post_processors
-
-        ckpt = self.checkpoint(run)
-        policy = ReplayPolicy.from_dataset(REPO_ID, self.data_root, episodes, seed=self.preset.train_seed)
-        policy.save_pretrained(ckpt)
-        for proc in make_replay_pre_post_processors(policy.config):
-            proc.save_pretrained(ckpt)
+        build_replay(self.checkpoint(run), REPO_ID, self.data_root, episodes, seed=self.preset.train_seed)
 
     # -------------------------------------------------------------- eval
     def done_trials(self) -> dict[tuple, dict]:
@@ -369,6 +342,7 @@ class Study:
         return md
 
     def run(self, stages: Iterable[str] = ("record", "train", "eval", "report")) -> None:
+        """Run ``stages`` in pipeline order (unknown names raise), after writing ``out/preset.json``."""
         stages = list(stages)
         bad = [s for s in stages if s not in STAGES]
         if bad:
@@ -430,9 +404,10 @@ def markdown(preset: Preset, rows: list[dict], records: list[dict], plots: list[
     lines = [
         f"# Study `{preset.name}`",
         "",
-        f"Training: {preset.steps} steps, batch {preset.batch_size}, model size `{preset.size}`, lr {preset.lr}, "
-        f"ImageNet backbone {'yes' if preset.pretrained_backbone else 'no (from scratch)'}, seed "
-        f"{preset.train_seed}; {preset.episodes_per_position} demos at each of p = {list(preset.train_positions)}. "
+        f"Training: {preset.steps} steps, batch {preset.batch_size}, model size `{preset.size}`, "
+        f"lr {preset.lr}, ImageNet backbone {'yes' if preset.pretrained_backbone else 'no (from scratch)'}, "
+        f"seed {preset.train_seed}; {preset.episodes_per_position} demos at each of "
+        f"p = {list(preset.train_positions)}. "
         f"Evaluation: {len(preset.positions)} positions x seeds {list(preset.seeds)}, episodes capped at "
         f"{preset.max_episode_steps} steps.",
         "",

@@ -1,4 +1,4 @@
-"""Plots of a study in the style of the paper's Fig. sim-result: success rate per policy and condition group."""
+"""Plots of a study in the paper's Fig. sim-result style: success rate per policy and condition group."""
 
 from __future__ import annotations
 
@@ -57,8 +57,9 @@ def success_table(records: list[dict]) -> dict[tuple[str, str], tuple[int, int]]
 
 
 def plot_all(records: list[dict], out_dir: str | pathlib.Path) -> list[pathlib.Path]:
-    """One bar plot per condition group with data (group needs a non-baseline condition, except A) plus the
-    per-position plot of the baseline; returns the PNG paths.
+    """One bar plot per condition group with data, plus the baseline's per-position plot; returns the PNGs.
+
+    A group counts as having data when it has a non-baseline condition (group A needs only the baseline).
     """
     out_dir = pathlib.Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)

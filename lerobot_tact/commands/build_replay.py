@@ -21,14 +21,12 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
 
 def run(args) -> int:
     """Build and save policy, preprocessor and postprocessor."""
-    from lerobot_tact.policies.replay.modeling_replay import ReplayPolicy
-    from lerobot_tact.policies.replay.processor_replay import make_replay_pre_post_processors
+    from lerobot.configs.policies import PreTrainedConfig
+
+    from lerobot_tact.training import build_replay
 
     episodes = None if args.episodes is None else [int(e) for e in args.episodes.split(",") if e.strip()]
-    policy = ReplayPolicy.from_dataset(args.repo_id, args.root, episodes, seed=args.seed)
-    policy.save_pretrained(args.output_dir)
-    pre, post = make_replay_pre_post_processors(policy.config)
-    pre.save_pretrained(args.output_dir)
-    post.save_pretrained(args.output_dir)
-    print(f"replay policy with {policy.config.num_episodes} demonstrations saved to {args.output_dir}")
+    out = build_replay(args.output_dir, args.repo_id, args.root, episodes, seed=args.seed)
+    n = PreTrainedConfig.from_pretrained(out).num_episodes
+    print(f"replay policy with {n} demonstrations saved to {out}")
     return 0

@@ -15,10 +15,8 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import pathlib
 import shutil
-import subprocess
 import sys
 import time
 
@@ -43,7 +41,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument(
         "--eval-positions", type=_floats, default=[-0.1, 0.0, 0.1], help="lerobot-eval positions [m]"
     )
-    p.add_argument("--max-steps", type=int, default=100, help="evaluation episode cap [steps of 0.1 s]")
+    p.add_argument("--max-steps", type=int, default=120, help="evaluation episode cap [steps of 0.1 s]")
     return p
 
 
@@ -82,54 +80,34 @@ def _record(args, root: pathlib.Path) -> dict:
     return {"episodes": len(meta), "new": s.kept, "rejected": s.rejected, "attempts": s.attempts}
 
 
-def _run(cmd: list[str], log: pathlib.Path) -> None:
-    env = dict(os.environ, HF_HUB_OFFLINE=os.environ.get("HF_HUB_OFFLINE", "1"))
-    with open(log, "a") as f:
-        f.write(" ".join(cmd) + "\n")
-        f.flush()
-        rc = subprocess.call(cmd, stdout=f, stderr=subprocess.STDOUT, env=env)
-    if rc != 0:
-        from lerobot_tact.errors import TactError
-
-        raise TactError(f"{cmd[2]} failed with exit status {rc}; see {log}")
-
-
 def _train(args, data_root: pathlib.Path, run_dir: pathlib.Path) -> pathlib.Path:
-    ckpt = run_dir / "checkpoints" / "last" / "pretrained_model"
-    step_file = ckpt.parent / "training_state" / "training_step.json"
-    if step_file.is_file() and json.loads(step_file.read_text())["step"] >= args.steps:
-        print(f"demo: [train] {run_dir} already trained, skipped")
-        return ckpt
-    if (ckpt / "train_config.json").is_file():
-        cmd = ["--config_path=" + str(ckpt / "train_config.json"), "--resume=true"]
-    else:
-        if run_dir.exists():
-            shutil.rmtree(run_dir)
-        cmd = [
-            "--policy.type=tact",
-            f"--policy.size={args.size}",
-            "--policy.optimizer_lr=1e-4",
-            "--policy.optimizer_lr_backbone=1e-4",
-            "--policy.pretrained_backbone_weights=null",
-            "--policy.push_to_hub=false",
-            "--policy.device=cpu",
-            f"--dataset.repo_id={REPO_ID}",
-            f"--dataset.root={data_root}",
-            f"--batch_size={args.batch_size}",
-            f"--steps={args.steps}",
-            f"--save_freq={args.steps}",
-            "--log_freq=50",
-            "--num_workers=1",
-            "--wandb.enable=false",
-            f"--output_dir={run_dir}",
-        ]
-    run_dir.parent.mkdir(parents=True, exist_ok=True)
+    from lerobot_tact.training import checkpoint_dir, lerobot_train
+
+    train_args = [
+        "--policy.type=tact",
+        f"--policy.size={args.size}",
+        "--policy.optimizer_lr=1e-4",
+        "--policy.optimizer_lr_backbone=1e-4",
+        "--policy.pretrained_backbone_weights=null",
+        "--policy.push_to_hub=false",
+        "--policy.device=cpu",
+        f"--dataset.repo_id={REPO_ID}",
+        f"--dataset.root={data_root}",
+        f"--batch_size={args.batch_size}",
+        f"--save_freq={args.steps}",
+        "--log_freq=50",
+        "--num_workers=1",
+        "--wandb.enable=false",
+    ]
     print(f"demo: [train] lerobot-train --policy.type=tact, {args.steps} steps -> {run_dir}")
-    _run([sys.executable, "-m", "lerobot.scripts.lerobot_train", *cmd], run_dir.parent / "train.log")
-    return ckpt
+    if not lerobot_train(run_dir, train_args, args.steps, run_dir.parent / "train.log"):
+        print(f"demo: [train] {run_dir} already trained, skipped")
+    return checkpoint_dir(run_dir)
 
 
 def _lerobot_eval(args, ckpt: pathlib.Path, p: float, out_dir: pathlib.Path) -> dict:
+    from lerobot_tact.training import run_logged
+
     if out_dir.exists():
         shutil.rmtree(out_dir)
     cmd = [
@@ -146,7 +124,7 @@ def _lerobot_eval(args, ckpt: pathlib.Path, p: float, out_dir: pathlib.Path) -> 
         f"--output_dir={out_dir}",
     ]
     out_dir.parent.mkdir(parents=True, exist_ok=True)
-    _run(cmd, out_dir.parent / "eval.log")
+    run_logged(cmd, out_dir.parent / "eval.log")
     info = json.loads((out_dir / "eval_info.json").read_text())["overall"]
     print(f"demo: [eval] lerobot-eval at p = {p:+.2f} m: success {info['pc_success']:.0f} %")
     return info

@@ -11,7 +11,10 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
 
     p = subparsers.add_parser(
         "reproduce",
-        help="record, train every policy with lerobot-train, evaluate at the 21 positions, write tables and plots",
+        help=(
+            "record, train every policy with lerobot-train, evaluate at the 21 positions,"
+            " write tables and plots"
+        ),
     )
     p.add_argument("--preset", default="quick", choices=sorted(PRESETS), help="study size (see README)")
     p.add_argument("--out", default=None, help="output folder (default: outputs/reproduce/<preset>)")

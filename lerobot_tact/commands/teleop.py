@@ -1,7 +1,7 @@
 """``lerobot-tact teleop`` and ``lerobot-tact calibrate``: live tracker input over UDP.
 
-``calibrate`` runs the three-posture procedure on the stream and saves a calibration JSON; ``teleop`` drives the
-simulated robot from the stream in real time (10 Hz env steps), optionally recording each episode into a
+``calibrate`` runs the three-posture procedure on the stream and saves a calibration JSON; ``teleop`` drives
+the simulated robot from the stream in real time (10 Hz env steps), optionally recording each episode into a
 LeRobotDataset. The message format is documented in :mod:`lerobot_tact.teleop.tracker_stream`.
 """
 

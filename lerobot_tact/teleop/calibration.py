@@ -1,9 +1,9 @@
 """The three-posture operator calibration (HRC): arms held straight forward, sideways and up.
 
-For each posture the operator holds still while samples stream in; the elbow and wrist samples (relative to the
-human waist) of all three postures go to :meth:`~lerobot_tact.controllers.retargeting.Calibration.calibrate`
-(shoulder centre as the least-squares intersection of the elbow-wrist lines, rotation by orthogonal Procrustes,
-upper/lower arm scale ratios).
+For each posture the operator holds still while samples stream in; the elbow and wrist samples (relative to
+the human waist) of all three postures go to
+:meth:`~lerobot_tact.controllers.retargeting.Calibration.calibrate` (shoulder centre as the least-squares
+intersection of the elbow-wrist lines, rotation by orthogonal Procrustes, upper/lower arm scale ratios).
 """
 
 from __future__ import annotations

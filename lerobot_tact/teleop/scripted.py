@@ -68,8 +68,8 @@ class ReorientOperator:
 
     Phases: approach (wrists above the box's near top edge), contact (the skin on the wrists' undersides
     pressed onto the top face just past the near edge), tilt (drag the top forward and slightly up along the
-    tipping arc until the box is past its tipping angle; the box pivots on its far bottom edge and stays on the
-    table), withdraw (arms back to rest while the box settles on its side).
+    tipping arc until the box is past its tipping angle; the box pivots on its far bottom edge and stays on
+    the table), withdraw (arms back to rest while the box settles on its side).
 
     Args:
         env: the (unwrapped) ``KaleidoBoxEnv`` whose controller's retargeter and robot arm models are used.
@@ -145,7 +145,9 @@ class ReorientOperator:
             touch = np.array([near_x + pl.reach_over, y, top_z + self.WRIST_SKIN_RADIUS - pl.press_depth])
             touch = touch + pl.offset
             pre = touch + np.array([0.0, 0.0, 0.06])
-            high = np.array([near_x - 0.10, y, top_z + 0.14]) + pl.offset  # over the near edge, clear of the box
+            high = (
+                np.array([near_x - 0.10, y, top_z + 0.14]) + pl.offset
+            )  # over the near edge, clear of the box
             pushed = touch + np.array([pl.push_depth, 0.0, 0.015])
             rest_w = rest.side(side).wrist
             if t < pl.t_approach / 2:

@@ -1,6 +1,7 @@
 """Live teleoperation input: tracker poses over UDP, gated, as the env's (26,) human-pose action.
 
-Message (one UTF-8 JSON object per datagram, 30-120 Hz, any tracking frame, metres, quaternions ``[w, x, y, z]``)::
+Message (one UTF-8 JSON object per datagram, 30-120 Hz, any tracking frame, metres, quaternions
+``[w, x, y, z]``)::
 
     {"t": 12.345,                                   # sender time [s], increasing (orders the datagrams)
      "waist": {"pos": [x, y, z], "quat": [w, x, y, z]},
@@ -10,11 +11,12 @@ Message (one UTF-8 JSON object per datagram, 30-120 Hz, any tracking frame, metr
      "right_wrist": {"pos": [x, y, z], "quat": [w, x, y, z]},
      "left_grip": 0.0, "right_grip": 1.0}           # trigger, 0 released .. 1 pressed
 
-The wrist tracker's frame follows the human convention of the action layout (x along the forearm, pointing away
-from the elbow). :func:`encode_message` writes one. :class:`TrackerStreamReceiver` turns the newest datagram
-into the action layout (elbow/wrist relative to the waist, in the waist frame; wrist rot6d; grips), and
-:class:`TrackerStreamOperator` passes it through the tracker gate (stale > 3 s, faster than 15 m/s, farther than
-2 m: disengage and hold; 2 s ramp on engage), falling back to the rest pose until a stream arrives.
+The wrist tracker's frame follows the human convention of the action layout (x along the forearm, pointing
+away from the elbow). :func:`encode_message` writes one. :class:`TrackerStreamReceiver` turns the newest
+datagram into the action layout (elbow/wrist relative to the waist, in the waist frame; wrist rot6d; grips),
+and :class:`TrackerStreamOperator` passes it through the tracker gate (stale > 3 s, faster than 15 m/s,
+farther than 2 m: disengage and hold; 2 s ramp on engage), falling back to the rest pose until a stream
+arrives.
 """
 
 from __future__ import annotations
@@ -104,7 +106,10 @@ def encode_message(
     wrists: dict[str, tuple[ArrayLike, ArrayLike]],
     grips: dict[str, float] | None = None,
 ) -> bytes:
-    """One datagram: ``waist`` and ``wrists[side]`` are (pos (3,), quat [w, x, y, z]); ``elbows[side]`` pos."""
+    """One datagram (UTF-8 JSON bytes).
+
+    ``waist`` and ``wrists[side]`` are (pos (3,), quat [w, x, y, z]); ``elbows[side]`` is a pos (3,).
+    """
     msg = {"t": float(t), "waist": {"pos": list(map(float, waist[0])), "quat": list(map(float, waist[1]))}}
     for side in ("left", "right"):
         msg[f"{side}_elbow"] = {"pos": list(map(float, elbows[side]))}

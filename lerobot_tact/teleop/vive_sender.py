@@ -1,14 +1,14 @@
-"""Stream SteamVR / VIVE tracker poses to ``lerobot-tact teleop`` over UDP (optional ``openvr`` dependency).
+r"""Stream SteamVR / VIVE tracker poses to ``lerobot-tact teleop`` over UDP (optional ``openvr`` dependency).
 
     pip install openvr
-    python -m lerobot_tact.teleop.vive_sender --waist LHR-AAAA --left-elbow LHR-BBBB --left-wrist LHR-CCCC \\
-        --right-elbow LHR-DDDD --right-wrist LHR-EEEE [--left-controller LHR-FFFF --right-controller LHR-GGGG] \\
-        [--host 127.0.0.1 --port 5005 --rate 90]
+    python -m lerobot_tact.teleop.vive_sender --waist LHR-AAAA --left-elbow LHR-BBBB --left-wrist LHR-CCCC \
+        --right-elbow LHR-DDDD --right-wrist LHR-EEEE \
+        [--left-controller LHR-FFFF --right-controller LHR-GGGG] [--host 127.0.0.1 --port 5005 --rate 90]
 
-Trackers are picked by serial number (``--list`` prints the connected devices). The grip triggers come from the
-controllers' trigger axis (1.0 = released = open when no controller is given). Wrist trackers must be mounted so
-that the tracker's x axis runs along the forearm away from the elbow, or pass ``--wrist-offset`` (roll, pitch,
-yaw in degrees) that rotates the tracker frame into that convention.
+Trackers are picked by serial number (``--list`` prints the connected devices). The grip triggers come from
+the controllers' trigger axis (1.0 = released = open when no controller is given). Wrist trackers must be
+mounted so that the tracker's x axis runs along the forearm away from the elbow, or pass ``--wrist-offset``
+(roll, pitch, yaw in degrees) that rotates the tracker frame into that convention.
 """
 
 from __future__ import annotations

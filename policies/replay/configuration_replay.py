@@ -49,19 +49,24 @@ class ReplayConfig(PreTrainedConfig):
 
     @property
     def observation_delta_indices(self) -> None:
+        """None: Replay reads no observation history (only the batch size of the current observation)."""
         return None
 
     @property
     def action_delta_indices(self) -> None:
+        """None: Replay loads no action chunks from the dataset (it is never trained)."""
         return None
 
     @property
     def reward_delta_indices(self) -> None:
+        """None: Replay uses no rewards."""
         return None
 
     def get_optimizer_preset(self) -> AdamConfig:
+        """Adam with ``lr=0.0``: a placeholder, nothing is optimised."""
         # Required by the base class; Replay has no parameters and is never trained.
         return AdamConfig(lr=0.0)
 
     def get_scheduler_preset(self) -> None:
+        """None: no learning-rate scheduler."""
         return None

@@ -67,6 +67,7 @@ class ReplayPolicy(PreTrainedPolicy):
         return policy
 
     def get_optim_params(self) -> dict:
+        """No parameters to optimise (the stored sequences are buffers)."""
         return {}
 
     def reset(self) -> None:
@@ -80,10 +81,11 @@ class ReplayPolicy(PreTrainedPolicy):
 
     @property
     def current_episodes(self) -> Tensor | None:
-        """Indices of the demonstrations being replayed, one per environment (None before the first action)."""
+        """Indices of the replayed demonstrations, one per environment (None before the first action)."""
         return None if self._episodes is None else self._episodes.clone()
 
     def forward(self, batch: dict[str, Tensor]) -> tuple[Tensor, dict]:
+        """Always raises: the Replay policy is built from a dataset, not trained."""
         raise TactError("the replay policy is built from a dataset (lerobot-tact build-replay), not trained")
 
     @torch.no_grad()

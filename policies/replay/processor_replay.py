@@ -15,5 +15,5 @@ def make_replay_pre_post_processors(
     PolicyProcessorPipeline[dict[str, Any], dict[str, Any]],
     PolicyProcessorPipeline[PolicyAction, PolicyAction],
 ]:
-    """Rename -> batch -> device (identity normalisation) and back to the CPU; resolved by LeRobot's factory."""
+    """Rename -> batch -> device (identity normalisation), back to the CPU; resolved by LeRobot's factory."""
     return make_default_pre_post_processors(config, dataset_stats, normalizer_device=config.device)

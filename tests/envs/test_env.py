@@ -1,4 +1,4 @@
-"""The Gymnasium env: API conformance, determinism, rewards, bad input, LeRobot features, a scripted success."""
+"""The Gymnasium env: API conformance, determinism, rewards, bad input, LeRobot features, scripted success."""
 
 import gymnasium as gym
 import numpy as np

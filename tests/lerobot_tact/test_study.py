@@ -1,4 +1,4 @@
-"""The study runner: a tiny preset end to end (outputs and schema), resume, torn lines, plots from a fixture."""
+"""The study runner: a tiny preset end to end (outputs, schema), resume, torn lines, plots from a fixture."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Live tracker input over UDP loopback: decoding, the robot follows the stream, stale/jumping streams hold."""
+"""Live tracker input over UDP loopback: decoding, robot follows the stream, stale/jumping streams hold."""
 
 from __future__ import annotations
 
@@ -88,7 +88,7 @@ def test_robot_follows_the_stream_and_holds_when_it_goes_stale_or_jumps(link):
     target[15] += 0.15
 
     def wrists():
-        d, m = base.data, base.model
+        d = base.data
         pel = d.body("pelvis")
         R = pel.xmat.reshape(3, 3)
         return [R.T @ (d.site(f"{s}_wrist").xpos - pel.xpos) for s in ("l", "r")]

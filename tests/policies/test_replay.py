@@ -1,4 +1,4 @@
-"""The Replay baseline: built from a dataset, replays each episode's actions exactly, seeded, batched, saved."""
+"""Replay baseline: built from a dataset, replays each episode's actions exactly, seeded, batched, saved."""
 
 from __future__ import annotations
 

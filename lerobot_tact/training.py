@@ -1,0 +1,73 @@
+"""Run LeRobot's own trainer (``lerobot-train``) as a subprocess: start, resume or skip, with a log file."""
+
+from __future__ import annotations
+
+import json
+import os
+import pathlib
+import shutil
+import subprocess
+import sys
+
+from lerobot_tact.errors import TactError
+
+
+def checkpoint_dir(run_dir: str | os.PathLike) -> pathlib.Path:
+    """The last checkpoint (``pretrained_model``) of a ``lerobot-train`` output folder."""
+    return pathlib.Path(run_dir) / "checkpoints" / "last" / "pretrained_model"
+
+
+def trained_steps(run_dir: str | os.PathLike) -> int:
+    """Steps of the last checkpoint of a run (0 when there is none)."""
+    step_file = checkpoint_dir(run_dir).parent / "training_state" / "training_step.json"
+    return int(json.loads(step_file.read_text())["step"]) if step_file.is_file() else 0
+
+
+def run_logged(cmd: list[str], log: str | os.PathLike) -> None:
+    """Run ``cmd`` with stdout/stderr appended to ``log`` (offline hub by default); raise on failure."""
+    env = dict(os.environ, HF_HUB_OFFLINE=os.environ.get("HF_HUB_OFFLINE", "1"))
+    with open(log, "a") as f:
+        f.write(" ".join(cmd) + "\n")
+        f.flush()
+        rc = subprocess.call(cmd, stdout=f, stderr=subprocess.STDOUT, env=env)
+    if rc != 0:
+        raise TactError(f"{' '.join(cmd[:3])} failed with exit status {rc}; see {log}")
+
+
+def lerobot_train(run_dir: str | os.PathLike, args: list[str], steps: int, log: str | os.PathLike) -> bool:
+    """Train into ``run_dir`` with ``lerobot-train <args> --steps=<steps> --output_dir=<run_dir>``.
+
+    A run whose last checkpoint has ``steps`` steps is skipped; one with an earlier checkpoint is resumed from
+    it (``--resume=true``); a folder without any checkpoint is removed and the run starts over.
+
+    Returns:
+        True if the trainer ran, False if the run was already finished.
+    """
+    run_dir = pathlib.Path(run_dir)
+    if trained_steps(run_dir) >= steps:
+        return False
+    config = checkpoint_dir(run_dir) / "train_config.json"
+    if config.is_file():
+        cmd = [f"--config_path={config}", "--resume=true"]
+    else:
+        if run_dir.exists():
+            shutil.rmtree(run_dir)
+        cmd = [*args, f"--steps={steps}", f"--output_dir={run_dir}"]
+    run_dir.parent.mkdir(parents=True, exist_ok=True)
+    run_logged([sys.executable, "-m", "lerobot.scripts.lerobot_train", *cmd], log)
+    return True
+
+
+def build_replay(
+    out: str | os.PathLike, repo_id: str, root, episodes: list[int] | None = None, seed: int = 0
+) -> pathlib.Path:
+    """Save the Replay baseline built from a dataset (policy and processors) to ``out``; returns ``out``."""
+    from lerobot_tact.policies.replay.modeling_replay import ReplayPolicy
+    from lerobot_tact.policies.replay.processor_replay import make_replay_pre_post_processors
+
+    out = pathlib.Path(out)
+    policy = ReplayPolicy.from_dataset(repo_id, root, episodes, seed=seed)
+    policy.save_pretrained(out)
+    for proc in make_replay_pre_post_processors(policy.config):
+        proc.save_pretrained(out)
+    return out

@@ -1,0 +1,83 @@
+"""The whole-body controller in MuJoCo, closed loop: standing, push recovery and tactile admittance.
+
+(Walking in MuJoCo is not here: it does not yet stay up, see the README's status section.)
+"""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import lerobot_tact  # noqa: F401  (gym ids)
+from lerobot_tact.teleop.scripted import ReorientOperator
+
+
+@pytest.fixture(scope="module")
+def env():
+    e = gym.make("lerobot_tact/KaleidoBoxReorient-v0", max_episode_steps=10_000)
+    yield e.unwrapped
+    e.close()
+
+
+def _sole_positions(base):
+    return np.stack([base.data.site(f"{s}_sole").xpos.copy() for s in ("l", "r")])
+
+
+def test_standing_30_s_keeps_the_pelvis_and_the_feet_in_place(env):
+    env.reset(seed=0, options={"box_position": 0.2})
+    pelvis = env.data.body("pelvis")
+    p0, feet0 = pelvis.xpos.copy(), _sole_positions(env)
+    worst = 0.0
+    for _ in range(300):  # 30 s
+        _, _, _, _, info = env.step(env.rest_action)
+        assert not info["fall"]
+        worst = max(worst, float(np.linalg.norm((pelvis.xpos - p0)[:2])))
+    assert worst < 0.02, worst  # pelvis within 2 cm horizontally the whole time
+    assert np.abs(_sole_positions(env) - feet0).max() < 0.005  # no foot slides
+
+
+@pytest.mark.parametrize("direction", [(1, 0, 0), (-1, 0, 0), (0, 1, 0)])
+def test_recovers_from_a_10_Ns_push_on_the_pelvis(env, direction):
+    env.reset(seed=0, options={"box_position": 0.2})
+    pel = env.model.body("pelvis").id
+    com0 = env.data.subtree_com[pel].copy()
+    env.data.xfrc_applied[pel, :3] = 10.0 / 0.1 * np.asarray(direction, float)  # 100 N for 0.1 s
+    env.step(env.rest_action)
+    env.data.xfrc_applied[pel, :3] = 0.0
+    moved = 0.0
+    for _ in range(40):
+        _, _, _, _, info = env.step(env.rest_action)
+        assert not info["fall"]
+        moved = max(moved, float(np.linalg.norm((env.data.subtree_com[pel] - com0)[:2])))
+    assert moved > 0.008  # the push did move the robot
+    assert np.linalg.norm((env.data.subtree_com[pel] - com0)[:2]) < 0.03  # back over its feet
+
+
+def _reorient_contact(admittance: bool) -> tuple[float, float, bool]:
+    e = gym.make("lerobot_tact/KaleidoBoxReorient-v0", max_episode_steps=150, admittance=admittance)
+    base = e.unwrapped
+    e.reset(seed=0, options={"box_position": 0.0})
+    op = ReorientOperator(base, np.random.default_rng(0))
+    op.reset()
+    shift = force = 0.0
+    for k in range(150):
+        _, _, term, trunc, info = e.step(op.act(0.1 * k))
+        shift = max(shift, max(float(np.linalg.norm(v)) for v in base.controller.admittance_shifts.values()))
+        w = base.skin.patch_wrenches(base.data)
+        force = max(
+            force, max((float(np.linalg.norm(x.force)) for n, x in w.items() if "upper" not in n), default=0)
+        )
+        if term or trunc:
+            break
+    e.close()
+    return shift, force, bool(info["is_success"])
+
+
+def test_tactile_admittance_yields_to_the_box_and_lowers_the_contact_force():
+    shift_on, force_on, ok_on = _reorient_contact(True)
+    shift_off, force_off, ok_off = _reorient_contact(False)
+    assert shift_off == 0.0 and shift_on > 0.005  # targets moved by the sensed pressure only when on
+    assert force_off > 10.0  # the arms do press on the box
+    assert force_on < 0.8 * force_off, (force_on, force_off)
+    assert ok_on  # and the task still succeeds
