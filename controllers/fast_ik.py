@@ -63,7 +63,7 @@ import mujoco
 import numpy as np
 from mink import SE3, SO3
 
-from lerobot_tact.controllers.whole_body_ik import SIDES, IKParams, IKTargets
+from lerobot_tact.controllers.whole_body_ik import BASE_MODES, SIDES, IKParams, IKTargets
 from lerobot_tact.errors import TactError
 
 __all__ = ["FastWholeBodyIK"]
@@ -184,6 +184,10 @@ class FastWholeBodyIK:
         q_init: (nq,) initial configuration (e.g. the ``stand`` keyframe); also the posture target.
         params: task weights (``params.solver`` must be ``"daqp"``: this class calls daqp directly).
         gripper_joints: side -> gripper joint name (set directly from the opening command).
+        base_mode: ``"measured"`` (default): :meth:`solve` re-seeds the floating base with the simulated one
+            every tick and discards the QP's base velocity. ``"integrated"``: the IK keeps and integrates its
+            own floating base (mc_rtc's "control robot"; ``solve(None, ...)``), so the legs get the whole
+            correction (see ``whole_body_ik.BASE_MODES``).
     """
 
     LIMIT_GAIN = 0.95  # mink.ConfigurationLimit's default gain
@@ -196,8 +200,12 @@ class FastWholeBodyIK:
         q_init: np.ndarray,
         params: IKParams | None = None,
         gripper_joints: dict[str, str] | None = None,
+        base_mode: str = "measured",
     ):
         self.params = p = IKParams() if params is None else params
+        if base_mode not in BASE_MODES:
+            raise TactError(f"base_mode must be one of {BASE_MODES}, got {base_mode!r}")
+        self.base_mode = base_mode
         if model.body(1).name != "pelvis":
             raise TactError(
                 f"the IK model's body 1 must be the robot base 'pelvis', got {model.body(1).name!r}"
@@ -395,12 +403,16 @@ class FastWholeBodyIK:
         """
         if not (dt > 0.0 and math.isfinite(dt)):
             raise TactError(f"dt must be a finite number > 0 [s], got {dt}")
-        if getattr(base_qpos, "shape", None) != (7,):
+        integrated = self.base_mode == "integrated"
+        if integrated and base_qpos is not None:
+            raise TactError("base_mode 'integrated': the IK integrates its own base, call solve(None, ...)")
+        if not integrated and getattr(base_qpos, "shape", None) != (7,):
             raise TactError(f"base_qpos must be a (7,) array, got shape {getattr(base_qpos, 'shape', None)}")
         self._set_targets(targets)
         d = self.data
         self._q_backup[:] = d.qpos
-        d.qpos[:7] = base_qpos
+        if not integrated:
+            d.qpos[:7] = base_qpos
         for s, (adr, lo, span) in self._gripper.items():
             d.qpos[adr] = lo + min(max(float(targets.grippers[s]), 0.0), 1.0) * span
         self._forward()
@@ -419,11 +431,22 @@ class FastWholeBodyIK:
             self._forward()
             raise
         v = x / dt
-        v[:6] = 0.0  # the base is not actuated: its motion comes from the simulation
+        if not integrated:
+            v[:6] = 0.0  # the base is not actuated: its motion comes from the simulation
         self._last_v = v
         mujoco.mj_integratePos(self.model, d.qpos, v, dt)
         self._stale = True  # refreshed lazily: the next tick re-seeds the base and recomputes anyway
         return d.qpos[7:].copy()
+
+    def sole_poses(self) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+        """Sole site poses ``{side: (pos (3,), R (3, 3))}`` of the current IK configuration (copies)."""
+        if self._stale:
+            self._forward()
+        d = self.data
+        return {
+            s: (d.site_xpos[self._site_ids[i]].copy(), d.site_xmat[self._site_ids[i]].reshape(3, 3).copy())
+            for i, s in enumerate(SIDES)
+        }
 
     def residuals(self) -> dict[str, float]:
         """Position errors of the arm and foot tasks at the current IK state [m], and the CoM error."""

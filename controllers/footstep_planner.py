@@ -449,6 +449,33 @@ class FootstepPlanner:
                 self._queue.append(self._make_step(side, mid, ongoing.transit_end))
         self._changed()
 
+    def shift_pending(self, delta: np.ndarray, t_now: float) -> int:
+        """Translate the queued footsteps that have not lifted off by ``t_now`` by ``delta`` (2,) [m].
+
+        Used by the walking mode of the whole-body controller to re-aim the remaining steps when the real feet
+        landed away from the plan (the ongoing swing is left alone). Returns how many steps moved.
+        """
+        delta = np.asarray(delta, dtype=float)
+        if delta.shape != (2,) or not np.all(np.isfinite(delta)):
+            raise TactError(f"delta={delta!r} is not allowed: expected a finite (2,) array [m]")
+        t_now = _check_finite("t_now", t_now)
+        moved = 0
+        for i, step in enumerate(self._queue):
+            if step.swing_start > t_now:
+                self._queue[i] = Footstep(
+                    step.foot,
+                    step.pos + delta,
+                    step.yaw,
+                    step.transit_start,
+                    step.swing_start,
+                    step.swing_end,
+                    step.transit_end,
+                )
+                moved += 1
+        if moved:
+            self._changed()
+        return moved
+
     def advance(self, t: float) -> list[Footstep]:
         """Pop the footsteps finished by ``t`` (``transit_end <= t``) and make their landing poses current.
 

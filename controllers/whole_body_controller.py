@@ -24,12 +24,15 @@ from .fast_ik import FastWholeBodyIK
 from .lag_filter import FirstOrderLag, RotationLag
 from .retargeting import ArmModel, ArmTarget, ArmTargets, Calibration, Retargeter
 from .walking_controller import WalkingController, WalkingControllerParams
-from .whole_body_ik import IKParams, IKTargets, WholeBodyIK
+from .whole_body_ik import BASE_MODES, IKParams, IKTargets, WholeBodyIK
 
 SIDES = ("l", "r")
 _SIDE_NAME = {"l": "left", "r": "right"}
 
 IK_BACKENDS = {"fast": FastWholeBodyIK, "mink": WholeBodyIK}
+
+WALKING_MEASURED_COM_TAU = 0.2
+"""``measured_com_tau`` [s] of the default walking parameters in the walking mode (``"integrated"`` base)."""
 
 WRIST_FRAME_OFFSET = np.array([[0.0, 0.0, -1.0], [0.0, 1.0, 0.0], [1.0, 0.0, 0.0]])
 """Rotation from the human wrist-tracker convention (x along the forearm, pointing away from the elbow) to the
@@ -54,6 +57,19 @@ class WholeBodyControllerParams:
         ik_backend: ``"fast"`` (:class:`~lerobot_tact.controllers.fast_ik.FastWholeBodyIK`, the same QP as
             mink's, assembled from MuJoCo Jacobians, ~3x faster; tested equal to mink to 1e-12) or ``"mink"``
             (:class:`~lerobot_tact.controllers.whole_body_ik.WholeBodyIK`, mink's tasks and limits).
+        base_mode: ``"measured"`` (default, what standing, reaching and the recorded data use): the IK is
+            re-seeded with the simulated pelvis every tick. ``"integrated"`` (the walking mode, opt-in): the
+            IK integrates its own floating base (BWC's control robot), and the measured CoM state is expressed
+            in the IK's frame through the support feet (the real support-weighted mid-sole pose is mapped
+            onto the IK's, as mc_rtc's kinematic anchor frame), so that foot slip and leg compliance do not
+            accumulate into a drift between the plan and the measurement. See
+            :data:`~lerobot_tact.controllers.whole_body_ik.BASE_MODES`.
+        leg_feedforward: add the quasi-static leg joint torques to the leg position targets (opt-in, for
+            walking): ``ctrl = q_ik + tau / kp`` on the hip, knee and ankle actuators with
+            ``tau = qfrc_bias - J_sole^T w_cmd`` (gravity/Coriolis of the measured state minus the walking
+            layer's commanded sole wrenches through the sole Jacobians), so that the PD actuators do not sag
+            under load (without it the support leg sagged, the swing foot landed ~6 cm short and early, and
+            the support foot slid 3-4 cm per step).
     """
 
     dt: float = 0.002
@@ -64,10 +80,17 @@ class WholeBodyControllerParams:
     walking: WalkingControllerParams | None = None
     mirror: bool = True
     ik_backend: str = "fast"
+    base_mode: str = "measured"
+    leg_feedforward: bool = False
 
     def __post_init__(self):
         if self.ik_backend not in IK_BACKENDS:
             raise TactError(f"ik_backend must be one of {sorted(IK_BACKENDS)}, got {self.ik_backend!r}")
+        if self.base_mode not in BASE_MODES:
+            raise TactError(
+                f"base_mode must be one of {BASE_MODES} ('integrated' is the walking mode), "
+                f"got {self.base_mode!r}"
+            )
         if self.dt <= 0:
             raise TactError(f"dt must be > 0 [s], got {self.dt}")
         if self.admittance_period < self.dt:
@@ -137,8 +160,13 @@ class WholeBodyController:
         self.robot_arms = robot_arm_models(ik_model, self.q_stand)
         self.retargeter = Retargeter(self.robot_arms, calibration, mirror=self.params.mirror)
         self.rest_action = self.retargeter.inverse_map(stand_arm_targets(ik_model, self.q_stand))
+        ik_kwargs = {} if self.params.base_mode == "measured" else {"base_mode": self.params.base_mode}
         self.ik = IK_BACKENDS[self.params.ik_backend](
-            ik_model, self.q_stand, self.params.ik, gripper_joints={s: f"{s}_gripper" for s in SIDES}
+            ik_model,
+            self.q_stand,
+            self.params.ik,
+            gripper_joints={s: f"{s}_gripper" for s in SIDES},
+            **ik_kwargs,
         )
         self.admittance = TactileAdmittance(self.params.admittance)
         self._pos_lag = FirstOrderLag(self.params.lag_tau)
@@ -151,6 +179,25 @@ class WholeBodyController:
             ]
         )
         self._base_qadr = sim_model.jnt_qposadr[sim_model.joint("root").id]
+        if self.params.leg_feedforward:
+            legs = [
+                a
+                for a in range(sim_model.nu)
+                if any(k in sim_model.actuator(a).name for k in ("hip", "knee", "ankle"))
+            ]
+            for a in legs:
+                if (
+                    sim_model.actuator_trntype[a] != mujoco.mjtTrn.mjTRN_JOINT
+                    or sim_model.actuator_gainprm[a, 0] <= 0
+                ):
+                    raise TactError(
+                        f"leg_feedforward needs joint position actuators, {sim_model.actuator(a).name}"
+                    )
+            self._ff_act = np.array(legs, dtype=int)
+            self._ff_dof = sim_model.jnt_dofadr[sim_model.actuator_trnid[legs, 0]]
+            self._ff_inv_kp = 1.0 / (sim_model.actuator_gainprm[legs, 0] * sim_model.actuator_gear[legs, 0])
+            self._ff_jac = np.zeros((3, sim_model.nv)), np.zeros((3, sim_model.nv))
+            self._ff_bias = np.zeros(sim_model.nv)
         self._pelvis = sim_model.body("pelvis").id
         self._ft = {
             s: (
@@ -162,6 +209,9 @@ class WholeBodyController:
             for s in SIDES
         }
         self.walking: WalkingController | None = None
+        self._anchor_drift = np.zeros(2)
+        self._drift_at_walk: np.ndarray | None = None
+        self._drift_corrected = np.zeros(2)
         self._shifts = {name: np.zeros(3) for name in ("l_elbow", "l_wrist", "r_elbow", "r_wrist")}
         self._targets: ArmTargets | None = None
         self._t = 0.0
@@ -191,7 +241,10 @@ class WholeBodyController:
             # the measurement the DCM correction and the stiff position-controlled CoM fought each other and
             # the robot fell backwards as soon as the arms reached forward (measured: fall at 1.5 s vs.
             # stable).
-            wp = WalkingControllerParams(mass=float(self.ik_model.body_subtreemass[1]), measured_com_tau=0.0)
+            # The walking mode (integrated base) pulls the commanded CoM towards the (anchored) measurement
+            # with 0.2 s instead: with 0 the position-controlled robot barely followed the steps' CoM motion.
+            tau = 0.0 if self.params.base_mode == "measured" else WALKING_MEASURED_COM_TAU
+            wp = WalkingControllerParams(mass=float(self.ik_model.body_subtreemass[1]), measured_com_tau=tau)
         self.walking = WalkingController(
             wp, com[2] - min(f[0][2] for f in feet.values()), feet, self.params.dt, com_pos=com
         )
@@ -209,6 +262,7 @@ class WholeBodyController:
     def walk_to(self, x: float, y: float, yaw: float) -> None:
         """Walk to a pose relative to the current mid-foot pose [m, m, rad]."""
         self._require_reset().walk_to(x, y, yaw, self._t)
+        self._drift_at_walk = None  # integrated base: set on the next tick
 
     def set_velocity(self, vx: float, vy: float, wz: float) -> None:
         """Velocity walking mode [m/s, m/s, rad/s]."""
@@ -252,8 +306,14 @@ class WholeBodyController:
         mujoco.mj_subtreeVel(m, data)
         com = data.subtree_com[self._pelvis].copy()
         com_vel = data.subtree_linvel[self._pelvis].copy()
+        integrated = self.params.base_mode == "integrated"
+        if integrated:
+            com, com_vel = self._anchor(data, walking, com, com_vel)
         wrench = {_SIDE_NAME[s]: self._foot_wrench(data, s) for s in SIDES}
+        n_steps = len(walking.planner._queue)
         wt = walking.update(self._t, com, com_vel, wrench, dt)
+        if integrated:
+            self._reaim(walking, n_steps)
         feet = {}
         for s in SIDES:
             pos, R = wt.feet[_SIDE_NAME[s]]
@@ -270,11 +330,19 @@ class WholeBodyController:
             wrist_rotations={s: rots[i] @ WRIST_FRAME_OFFSET for i, s in enumerate(SIDES)},
             grippers={s: float(tg.side(_SIDE_NAME[s]).gripper_opening) for s in SIDES},
         )
-        self.ik.solve(base, targets, dt)
+        self.ik.solve(None if integrated else base, targets, dt)
         self._t += dt
         self.diagnostics = {"t": self._t, **wt.diagnostics, "com_meas": com, "com_target": wt.com}
         self.diagnostics["phase"] = wt.phase
-        return self.ik.q[self._act_ik_qadr]
+        ctrl = self.ik.q[self._act_ik_qadr]
+        if self.params.leg_feedforward:
+            ctrl[self._ff_act] += self._leg_torques(data, self.diagnostics["wrench_cmd"]) * self._ff_inv_kp
+        return ctrl
+
+    @property
+    def admittance_shifts(self) -> dict[str, np.ndarray]:
+        """Current tactile-admittance shifts of the elbow/wrist targets (pelvis frame) [m], copies."""
+        return {k: v.copy() for k, v in self._shifts.items()}
 
     def arm_targets(self) -> ArmTargets:
         """The current (lagged, admittance-shifted) arm targets, pelvis frame."""
@@ -292,6 +360,64 @@ class WholeBodyController:
         return ArmTargets(**sides)
 
     # ------------------------------------------------------------------ helpers
+    def _leg_torques(self, data: mujoco.MjData, wrench_cmd: dict) -> np.ndarray:
+        """Quasi-static leg joint torques ``qfrc_bias - sum J_sole^T w_cmd`` at the measured state.
+
+        The wrenches are the *commanded* ones (the walking layer's distribution): with the measured ones, a
+        foot that happened to carry more got more torque to carry still more (positive feedback in double
+        support: the robot rocked from foot to foot and fell after 13.6 s of standing).
+        """
+        m = self.sim_model
+        tau = self._ff_bias
+        mujoco.mj_rne(m, data, 0, tau)  # gravity + Coriolis (qacc = 0) of the current state
+        jacp, jacr = self._ff_jac
+        for s in SIDES:
+            _, _, _, sole = self._ft[s]
+            w = wrench_cmd[_SIDE_NAME[s]]
+            R = data.site_xmat[sole].reshape(3, 3)
+            mujoco.mj_jacSite(m, data, jacp, jacr, sole)
+            tau -= jacp.T @ (R @ w[:3]) + jacr.T @ (R @ w[3:])
+        return tau[self._ff_dof]
+
+    def _reaim(self, walking: WalkingController, n_steps_before: int) -> None:
+        """Walking mode: after each footstep, re-aim the steps not yet lifted off.
+
+        They are shifted by minus the drift of the real feet from the IK's since the walk started (walking
+        backwards, the real swing foot landed ~2 cm beyond the IK's at every step: 27 cm over 2 m), so that
+        the walk ends where commanded in the world.
+        """
+        if self._drift_at_walk is None:
+            self._drift_at_walk = self._anchor_drift.copy()
+            self._drift_corrected = np.zeros(2)
+        if len(walking.planner._queue) < n_steps_before:
+            want = -(self._anchor_drift - self._drift_at_walk)
+            walking.planner.shift_pending(want - self._drift_corrected, self._t)
+            self._drift_corrected = want
+
+    def _anchor(self, data, walking, com, com_vel):
+        """Measured CoM state in the IK's frame: the real support-weighted mid-sole pose onto the IK's."""
+        wl = walking.planner.support_weights(self._t)["left"]
+        ik_soles = self.ik.sole_poses()
+        poses = []
+        for src in ("real", "ik"):
+            p, yaws = np.zeros(3), []
+            for s, w in (("l", wl), ("r", 1.0 - wl)):
+                if src == "real":
+                    sid = self._ft[s][3]
+                    pos, R = data.site_xpos[sid], data.site_xmat[sid].reshape(3, 3)
+                else:
+                    pos, R = ik_soles[s]
+                p += w * pos
+                yaws.append(float(np.arctan2(R[1, 0], R[0, 0])))
+            d_yaw = (yaws[0] - yaws[1] + np.pi) % (2 * np.pi) - np.pi
+            poses.append((p, yaws[1] + wl * d_yaw))
+        (p_real, yaw_real), (p_ik, yaw_ik) = poses
+        a = yaw_ik - yaw_real
+        c, s_ = np.cos(a), np.sin(a)
+        Rz = np.array([[c, -s_, 0.0], [s_, c, 0.0], [0.0, 0.0, 1.0]])
+        self._anchor_drift = p_real[:2] - p_ik[:2]  # where the real feet are, relative to the IK's [m]
+        return Rz @ (com - p_real) + p_ik, Rz @ com_vel
+
     def _require_reset(self) -> WalkingController:
         if self.walking is None:
             raise TactError("WholeBodyController.reset(data) must be called before ticking or walking")

@@ -22,6 +22,13 @@ from lerobot_tact.errors import TactError
 
 SIDES = ("l", "r")
 
+BASE_MODES = ("measured", "integrated")
+"""How the IK's floating base evolves. ``"measured"``: re-seeded from the simulated base every tick, the QP's
+base velocity discarded (the default; the arms and standing balance were tuned with it). ``"integrated"``: the
+IK integrates its own base (mc_rtc's "control robot", as the authors' BaselineWalkingController does), so the
+joints get the whole correction the QP computes; needed for walking (with the measured base, the correction
+went into the base dofs and was thrown away, and the support leg sagged)."""
+
 
 @dataclasses.dataclass(frozen=True)
 class IKParams:
@@ -94,6 +101,7 @@ class WholeBodyIK:
         q_init: (nq,) initial configuration (e.g. the ``stand`` keyframe).
         params: task weights.
         gripper_joints: side -> gripper joint name (set directly from the opening command).
+        base_mode: one of :data:`BASE_MODES`; ``"integrated"``: call ``solve(None, ...)``.
     """
 
     def __init__(
@@ -102,8 +110,12 @@ class WholeBodyIK:
         q_init: np.ndarray,
         params: IKParams | None = None,
         gripper_joints: dict[str, str] | None = None,
+        base_mode: str = "measured",
     ):
         self.params = IKParams() if params is None else params
+        if base_mode not in BASE_MODES:
+            raise TactError(f"base_mode must be one of {BASE_MODES}, got {base_mode!r}")
+        self.base_mode = base_mode
         if model.body(1).name != "pelvis":
             raise TactError(
                 f"the IK model's body 1 must be the robot base 'pelvis', got {model.body(1).name!r}"
@@ -192,8 +204,12 @@ class WholeBodyIK:
         """
         if dt <= 0:
             raise TactError(f"dt must be > 0 [s], got {dt}")
+        integrated = self.base_mode == "integrated"
+        if integrated and base_qpos is not None:
+            raise TactError("base_mode 'integrated': the IK integrates its own base, call solve(None, ...)")
         q = self.configuration.q
-        q[:7] = base_qpos
+        if not integrated:
+            q[:7] = base_qpos
         for s, (adr, rng) in self._gripper.items():
             q[adr] = rng[0] + float(np.clip(targets.grippers[s], 0.0, 1.0)) * (rng[1] - rng[0])
         self.configuration.update(q)
@@ -216,10 +232,20 @@ class WholeBodyIK:
             damping=self.params.damping,
             limits=self.limits,
         )
-        v[:6] = 0.0  # the base is not actuated: its motion comes from the simulation
+        if not integrated:
+            v[:6] = 0.0  # the base is not actuated: its motion comes from the simulation
         self._last_v = v
         self.configuration.integrate_inplace(v, dt)
         return self.configuration.q[7:].copy()
+
+    def sole_poses(self) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+        """Sole site poses ``{side: (pos (3,), R (3, 3))}`` of the current IK configuration (copies)."""
+        d = self.configuration.data
+        out = {}
+        for s in SIDES:
+            site = d.site(f"{s}_sole")
+            out[s] = (site.xpos.copy(), site.xmat.reshape(3, 3).copy())
+        return out
 
     def residuals(self) -> dict[str, float]:
         """Position errors of the arm and foot tasks at the current IK state [m], and the CoM error."""

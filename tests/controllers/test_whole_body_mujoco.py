@@ -1,6 +1,6 @@
 """The whole-body controller in MuJoCo, closed loop: standing, push recovery and tactile admittance.
 
-(Walking in MuJoCo is not here: it does not yet stay up, see the README's status section.)
+(Walking in MuJoCo, in the controller's opt-in walking mode, is in ``test_walking_mujoco.py``.)
 """
 
 from __future__ import annotations

@@ -1,0 +1,188 @@
+"""Walking in MuJoCo with the opt-in walking mode of the whole-body controller.
+
+The walking mode is ``WholeBodyControllerParams(base_mode="integrated", leg_feedforward=True)``: the IK
+integrates its own floating base (BWC's control robot), the measured CoM is anchored to the support feet, and
+the leg position targets carry the quasi-static joint torques. The default mode (``"measured"``) is not
+touched here (``test_whole_body_mujoco.py`` covers it).
+
+The walks take 10-15 s of simulated time each and are marked slow.
+"""
+
+from __future__ import annotations
+
+import math
+
+import gymnasium as gym
+import mujoco
+import numpy as np
+import pytest
+
+import lerobot_tact  # noqa: F401  (gym ids)
+from lerobot_tact.controllers.fast_ik import FastWholeBodyIK
+from lerobot_tact.controllers.whole_body_controller import WholeBodyController, WholeBodyControllerParams
+from lerobot_tact.controllers.whole_body_ik import WholeBodyIK
+from lerobot_tact.envs import kaleido_box_env as kbe
+from lerobot_tact.envs import names
+from lerobot_tact.envs.scene import robot_only_model
+from lerobot_tact.envs.tasks import robot_fallen
+from lerobot_tact.errors import TactError
+
+WALKING = {"base_mode": "integrated", "leg_feedforward": True}
+
+
+@pytest.fixture(scope="module")
+def env():
+    e = gym.make("lerobot_tact/KaleidoBoxReorient-v0", max_episode_steps=100_000)
+    yield e.unwrapped
+    e.close()
+
+
+def _reset_walking(env, **params):
+    """``env.reset``, then the controller replaced by one in the walking mode and settled as the env does."""
+    env.reset(seed=0, options={"box_position": 0.2})
+    m, d = env.model, env.data
+    env.controller = WholeBodyController(
+        m, robot_only_model(), WholeBodyControllerParams(**{**WALKING, **params}), skin=env.skin
+    )
+    mujoco.mj_resetDataKeyframe(m, d, m.key(names.KEYFRAME_STAND).id)
+    d.qpos[m.jnt_qposadr[m.joint(names.BOX_JOINT).id] + 1] = 0.2
+    mujoco.mj_forward(m, d)
+    env.controller.reset(d)
+    for _ in range(round(kbe.SETTLE_TIME / kbe.CONTROL_DT)):
+        d.ctrl[:] = env.controller.tick(d)
+        mujoco.mj_step(m, d)
+    return env.controller
+
+
+def _pelvis_pose(env):
+    pel = env.data.body("pelvis")
+    R = pel.xmat.reshape(3, 3)
+    return pel.xpos.copy(), R.copy(), math.atan2(R[1, 0], R[0, 0])
+
+
+# ---------------------------------------------------------------------------------------------------- params
+
+
+def test_base_mode_is_validated():
+    with pytest.raises(TactError, match="base_mode"):
+        WholeBodyControllerParams(base_mode="own")
+    assert WholeBodyControllerParams().base_mode == "measured"
+    assert WholeBodyControllerParams().leg_feedforward is False
+    for cls in (FastWholeBodyIK, WholeBodyIK):
+        model = robot_only_model()
+        with pytest.raises(TactError, match="base_mode"):
+            cls(model, model.key_qpos[0].copy(), base_mode="fixed")
+
+
+def test_integrated_ik_needs_no_base_and_moves_its_own():
+    model = robot_only_model()
+    q0 = model.key_qpos[0].copy()
+    iks = [cls(model, q0, base_mode="integrated") for cls in (FastWholeBodyIK, WholeBodyIK)]
+    fast, mink_ik = iks
+    with pytest.raises(TactError, match="integrated"):
+        fast.solve(q0[:7], None, 0.002)
+    # Targets: the stand pose with the CoM 2 cm forward: the integrated base moves (a measured one would not).
+    d = mujoco.MjData(model)
+    d.qpos[:] = q0
+    mujoco.mj_kinematics(model, d)
+    mujoco.mj_comPos(model, d)
+    from lerobot_tact.controllers.whole_body_ik import SIDES, IKTargets
+
+    def pose(site):
+        t = np.eye(4)
+        t[:3, :3], t[:3, 3] = d.site(site).xmat.reshape(3, 3), d.site(site).xpos
+        return t
+
+    rp, pp = d.body("pelvis").xmat.reshape(3, 3), d.body("pelvis").xpos
+    tg = IKTargets(
+        com=d.subtree_com[1] + np.array([0.02, 0.0, 0.0]),
+        feet={s: pose(f"{s}_sole") for s in SIDES},
+        pelvis_yaw=0.0,
+        elbows={s: rp.T @ (d.site(f"{s}_elbow").xpos - pp) for s in SIDES},
+        wrists={s: rp.T @ (d.site(f"{s}_wrist").xpos - pp) for s in SIDES},
+        wrist_rotations={s: rp.T @ d.site(f"{s}_wrist").xmat.reshape(3, 3) for s in SIDES},
+        grippers={s: 0.0 for s in SIDES},
+    )
+    for _ in range(20):
+        out = [ik.solve(None, tg, 0.002) for ik in iks]
+        np.testing.assert_allclose(out[0], out[1], rtol=1e-7, atol=1e-9)  # the same QP in both backends
+    np.testing.assert_allclose(fast.q, mink_ik.q, rtol=1e-7, atol=1e-9)
+    assert fast.q[0] - q0[0] > 0.005  # the base went forward with the CoM
+    feet = fast.sole_poses()
+    for s in SIDES:
+        np.testing.assert_allclose(feet[s][0], tg.feet[s][:3, 3], atol=2e-3)  # the feet stayed put
+        np.testing.assert_allclose(feet[s][0], mink_ik.sole_poses()[s][0], atol=1e-9)
+
+
+def test_default_mode_is_unchanged_by_the_new_options(env):
+    """The default controller's first ticks equal a controller built with the options spelled out."""
+    env.reset(seed=0, options={"box_position": 0.2})
+    m = env.model
+    ctrls = []
+    for params in (WholeBodyControllerParams(), WholeBodyControllerParams(base_mode="measured")):
+        d = mujoco.MjData(m)
+        mujoco.mj_resetDataKeyframe(m, d, m.key(names.KEYFRAME_STAND).id)
+        mujoco.mj_forward(m, d)
+        c = WholeBodyController(m, robot_only_model(), params)
+        c.reset(d)
+        seq = []
+        for _ in range(50):
+            d.ctrl[:] = c.tick(d)
+            seq.append(d.ctrl.copy())
+            mujoco.mj_step(m, d)
+        ctrls.append(np.array(seq))
+    np.testing.assert_array_equal(ctrls[0], ctrls[1])
+
+
+# ------------------------------------------------------------------------------------------------ closed loop
+
+
+def test_walking_mode_stands_still_for_2_s(env):
+    c = _reset_walking(env)
+    m, d = env.model, env.data
+    p0, _, _ = _pelvis_pose(env)
+    for i in range(1000):
+        d.ctrl[:] = c.tick(d)
+        mujoco.mj_step(m, d)
+        if i == 499:
+            p1, _, _ = _pelvis_pose(env)
+    p, _, _ = _pelvis_pose(env)
+    assert not robot_fallen(m, d)
+    assert np.linalg.norm((p - p0)[:2]) < 0.02  # it settles ~1.2 cm forward in the first second
+    assert np.linalg.norm((p - p1)[:2]) < 0.003  # and then stays
+
+
+@pytest.mark.slow
+def test_walking_mode_stands_30_s_with_the_rest_action(env):
+    _reset_walking(env)
+    p0, _, _ = _pelvis_pose(env)
+    worst = 0.0
+    for _ in range(300):  # 30 s
+        _, _, _, _, info = env.step(env.rest_action)
+        assert not info["fall"]
+        worst = max(worst, float(np.linalg.norm((env.data.body("pelvis").xpos - p0)[:2])))
+    assert worst < 0.02, worst
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(
+    "command", [(-2.0, 0.0, 0.0), (0.0, 0.5, 0.0), (0.0, -0.5, 0.0), (0.0, 0.0, math.pi / 2)], ids=str
+)
+def test_walk_to_ends_standing_at_the_commanded_displacement(env, command):
+    c = _reset_walking(env)
+    p0, R0, yaw0 = _pelvis_pose(env)
+    c.walk_to(*command)
+    for _ in range(400):  # at most 40 s
+        _, _, _, _, info = env.step(env.rest_action)
+        assert not info["fall"]
+        if not c.is_walking:
+            break
+    assert not c.is_walking
+    for _ in range(10):  # and it keeps standing
+        _, _, _, _, info = env.step(env.rest_action)
+        assert not info["fall"]
+    p, _, yaw = _pelvis_pose(env)
+    moved = R0.T @ (p - p0)  # in the start frame
+    assert np.linalg.norm(moved[:2] - np.array(command[:2])) < 0.10, moved
+    d_yaw = (yaw - yaw0 - command[2] + math.pi) % (2 * math.pi) - math.pi
+    assert abs(math.degrees(d_yaw)) < 10.0, math.degrees(d_yaw)
