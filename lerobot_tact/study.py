@@ -173,6 +173,12 @@ def trials(preset: Preset) -> list[dict]:
     ]
 
 
+def trial_seed(t: dict) -> int:
+    """The env (and Replay episode-choice) seed of a trial: distinct per position and seed, the same for every
+    policy and condition (so Replay draws a different demonstration at each position)."""
+    return 1000 * int(t["seed"]) + round(100 * (float(t["p"]) + 1.0))
+
+
 def trial_key(t: dict) -> tuple:
     """The identity of a trial: (policy, condition, position rounded to 4 decimals, seed)."""
     return (t["policy"], t["condition"], round(float(t["p"]), 4), int(t["seed"]))
@@ -458,7 +464,7 @@ def _run_trial(job: tuple) -> dict:
         _WORKER_CACHE["env"] = make_env(TASK, max_episode_steps=max_steps)
     opts = {"box_position": float(t["p"]), "texture": "sponge", "size_scale": 1.0, "admittance": True}
     opts.update(options)
-    result = run_trial(_WORKER_CACHE["env"], _WORKER_CACHE["policy"], int(t["seed"]), opts)
+    result = run_trial(_WORKER_CACHE["env"], _WORKER_CACHE["policy"], trial_seed(t), opts)
     return {**t, "preset": preset, **result}
 
 

@@ -35,7 +35,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--out", default="outputs/demo", help="output folder (default: outputs/demo)")
     p.add_argument("--train-positions", type=_floats, default=[-0.1, 0.0, 0.1], help="demo box positions [m]")
     p.add_argument("--episodes-per-position", type=int, default=3, help="demonstrations per position")
-    p.add_argument("--steps", type=int, default=800, help="lerobot-train steps")
+    p.add_argument("--steps", type=int, default=1500, help="lerobot-train steps")
     p.add_argument("--batch-size", type=int, default=8, help="lerobot-train batch size")
     p.add_argument("--size", default="cpu_small", help="TACT model size preset (cpu_small, tiny, paper)")
     p.add_argument(
