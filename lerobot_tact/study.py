@@ -174,8 +174,11 @@ def trials(preset: Preset) -> list[dict]:
 
 
 def trial_seed(t: dict) -> int:
-    """The env (and Replay episode-choice) seed of a trial: distinct per position and seed, the same for every
-    policy and condition (so Replay draws a different demonstration at each position)."""
+    """The env (and Replay episode-choice) seed of a trial.
+
+    Distinct per position and seed, the same for every policy and condition (so Replay draws a different
+    demonstration at each position).
+    """
     return 1000 * int(t["seed"]) + round(100 * (float(t["p"]) + 1.0))
 
 
