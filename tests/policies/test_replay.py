@@ -114,12 +114,26 @@ def test_errors():
         ReplayPolicy(cfg).forward({})
 
 
-def test_lerobot_eval_runs_replay_in_kaleido_box_with_two_envs(dataset, tmp_path):
+@pytest.mark.timeout(300)
+def test_lerobot_eval_runs_replay_in_kaleido_box_with_two_envs(tmp_path):
     """lerobot-eval --env.type=kaleido_box with a batch of 2 async envs: episodes, rewards and videos."""
+    from lerobot.datasets.lerobot_dataset import LeRobotDataset
+
+    from lerobot_tact.envs.kaleido_box_env import KaleidoBoxEnv
+
+    rest = KaleidoBoxEnv().rest_action
+    root = tmp_path / "ds"
+    features = {ft.ACTION: {"dtype": "float32", "shape": (ft.ACTION_DIM,), "names": list(ft.ACTION_NAMES)}}
+    ds = LeRobotDataset.create("local/replay_rest", fps=10, features=features, root=root, use_videos=False)
+    for _ in range(2):
+        for _ in range(3):
+            ds.add_frame({ft.ACTION: rest, "task": "tilt the box"})
+        ds.save_episode()
+    ds.finalize()
     ckpt = tmp_path / "replay"
     env = {**os.environ, "HF_HUB_OFFLINE": "1", "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")}
-    build = [sys.executable, "-m", "lerobot_tact.cli", "build-replay", "--repo-id=local/replay"]
-    subprocess.run([*build, f"--root={dataset}", f"--output-dir={ckpt}"], check=True, env=env, timeout=120)
+    build = [sys.executable, "-m", "lerobot_tact.cli", "build-replay", "--repo-id=local/replay_rest"]
+    subprocess.run([*build, f"--root={root}", f"--output-dir={ckpt}"], check=True, env=env, timeout=120)
     out = tmp_path / "eval"
     cmd = [
         sys.executable,
@@ -133,10 +147,10 @@ def test_lerobot_eval_runs_replay_in_kaleido_box_with_two_envs(dataset, tmp_path
         "--eval.batch_size=2",
         f"--output_dir={out}",
     ]
-    proc = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=300)
+    proc = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=240)
     assert proc.returncode == 0, proc.stderr[-4000:]
     info = json.loads((out / "eval_info.json").read_text())["overall"]
     assert info["n_episodes"] == 2
     assert len(info["video_paths"]) == 2 and all(os.path.getsize(v) > 1000 for v in info["video_paths"])
-    # The synthetic actions (100 e + t) are far out of bounds: the env clips them, the robot does not succeed.
-    assert info["pc_success"] == 0.0
+    # Holding the rest pose for 0.3 s tilts nothing: no success, and the robot stands (no fall penalty).
+    assert info["pc_success"] == 0.0 and info["avg_sum_reward"] == 0.0
