@@ -138,11 +138,12 @@ def record(
     env_kwargs: dict | None = None,
     progress: bool = True,
     max_attempts_factor: int = 3,
+    box_widths: list[float] | None = None,
 ) -> RecordSummary:
     """Record scripted demonstrations (see the module docstring).
 
     Args:
-        task: gym task (``KaleidoBoxReorient-v0``).
+        task: gym task (``KaleidoBoxReorient-v0`` or ``KaleidoBoxLift-v0``).
         positions: box positions p [m].
         episodes_per_position: demonstrations to keep per position.
         repo_id: dataset repo id (e.g. ``local/kaleido_box_reorient``).
@@ -155,6 +156,8 @@ def record(
         env_kwargs: extra env constructor arguments.
         progress: show a tqdm bar.
         max_attempts_factor: give up on a position after this many attempts per requested episode.
+        box_widths: lift only: box widths [m] (reset option ``box_width``), cycled over the kept episodes of
+            each position (episode slot j uses ``box_widths[j % len(box_widths)]``); None: the env samples.
 
     Returns:
         The run summary.
@@ -165,11 +168,22 @@ def record(
 
     import lerobot_tact  # noqa: F401  (gym ids)
     from lerobot_tact.envs.registration import GYM_TASKS, gym_id
-    from lerobot_tact.teleop.scripted import ReorientOperator
+    from lerobot_tact.teleop.scripted import LiftOperator, ReorientOperator
 
     name = task.split("/", 1)[-1]
-    if GYM_TASKS.get(name, (None,))[0] != "reorient":
-        raise TactError(f"scripted recording supports KaleidoBoxReorient-v0 only for now, got {task!r}")
+    kind = GYM_TASKS.get(name, (None,))[0]
+    operators = {"reorient": ReorientOperator, "lift": LiftOperator}
+    if kind not in operators:
+        raise TactError(
+            f"scripted recording supports KaleidoBoxReorient-v0 and KaleidoBoxLift-v0, got {task!r}"
+        )
+    if box_widths is not None:
+        if kind != "lift":
+            raise TactError(f"box_widths applies to KaleidoBoxLift-v0 only, got task {task!r}")
+        box_widths = [float(w) for w in box_widths]
+        if not box_widths:
+            raise TactError("box_widths is empty; give at least one width [m] or None")
+    operator_cls = operators[kind]
     if episodes_per_position < 1:
         raise TactError(f"episodes_per_position must be >= 1, got {episodes_per_position}")
     root_path = pathlib.Path(root) if root else HF_LEROBOT_HOME / repo_id
@@ -200,8 +214,11 @@ def record(
                 k += 1
                 if op_seed in tried:
                     continue
-                operator = ReorientOperator(base, np.random.default_rng(op_seed))
-                obs, info = env.reset(seed=op_seed, options={"box_position": float(p)})
+                operator = operator_cls(base, np.random.default_rng(op_seed))
+                options = {"box_position": float(p)}
+                if box_widths:
+                    options["box_width"] = box_widths[len(have) % len(box_widths)]
+                obs, info = env.reset(seed=op_seed, options=options)
                 operator.reset()
                 frames = []
                 for step in range(max_steps):

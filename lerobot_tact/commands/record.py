@@ -9,9 +9,7 @@ def _floats(text: str) -> list[float]:
     try:
         return [float(v) for v in text.split(",") if v.strip()]
     except ValueError:
-        raise argparse.ArgumentTypeError(
-            f"positions must be comma-separated numbers [m], got {text!r}"
-        ) from None
+        raise argparse.ArgumentTypeError(f"expected comma-separated numbers [m], got {text!r}") from None
 
 
 def add_parser(subparsers) -> argparse.ArgumentParser:
@@ -28,6 +26,12 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=0, help="base operator seed")
     p.add_argument("--max-steps", type=int, default=150, help="episode length cap [env steps at 10 Hz]")
     p.add_argument("--tactile-mode", default="touch_proximity", choices=["touch_proximity", "touch"])
+    p.add_argument(
+        "--box-widths",
+        type=_floats,
+        default=None,
+        help="lift only: box widths [m] cycled over the episodes, e.g. 0.21,0.27,0.44 (default: env samples)",
+    )
     p.add_argument("--no-video", action="store_true", help="store the head camera as images, not video")
     p.add_argument("--push-to-hub", action="store_true", help="push with LeRobot's push_to_hub when done")
     return p
@@ -48,6 +52,7 @@ def run(args) -> int:
         max_steps=args.max_steps,
         video=not args.no_video,
         tactile_mode=args.tactile_mode,
+        box_widths=args.box_widths,
     )
     print(
         f"kept {s.kept}, rejected {s.rejected}, operator success {100 * s.success_rate:.0f}% "

@@ -33,6 +33,14 @@ def _smooth(u: float) -> float:
     return u * u * (3.0 - 2.0 * u)
 
 
+def _slerp(r0: np.ndarray, r1: np.ndarray, u: float) -> np.ndarray:
+    """Rotation a fraction ``u`` of the way from ``r0`` to ``r1`` (about the fixed axis of ``r0.T @ r1``)."""
+    from scipy.spatial.transform import Rotation
+
+    rel = Rotation.from_matrix(r0.T @ r1).as_rotvec()
+    return r0 @ Rotation.from_rotvec(u * rel).as_matrix()
+
+
 def elbow_position(
     shoulder: np.ndarray, wrist: np.ndarray, upper: float, fore: float, side: str
 ) -> np.ndarray:
@@ -174,6 +182,164 @@ class ReorientOperator:
             self._last_wrist[s] = w
             elbow = elbow_position(sh, w, arm.upper_arm_length, arm.forearm_length, s)
             sides[side] = ArmTarget(elbow=elbow, wrist=w, wrist_rot=np.eye(3), gripper_opening=np.array(1.0))
+        return ArmTargets(**sides)
+
+    def act(self, t: float) -> np.ndarray:
+        """The human action (26,) at time ``t``: the plan through inverse retargeting, plus tracker noise."""
+        targets = self.robot_targets(t)
+        action = self.env.controller.retargeter.inverse_map(targets)
+        noise = np.zeros_like(action)
+        pos = np.r_[0:6, 12:18]
+        noise[pos] = self.rng.normal(0.0, TRACKER_NOISE, size=pos.size)
+        return (action + noise).astype(np.float32)
+
+
+@dataclasses.dataclass(frozen=True)
+class LiftPlan:
+    """Per-episode plan parameters of the lift operator (times [s], distances [m], angles [rad])."""
+
+    t_reach: float
+    t_close: float
+    t_squeeze: float
+    t_lift: float
+    open_gap: float
+    press_depth: float
+    lift_height: float
+    grasp_drop: float
+    forearm_slope: float
+    wrist_ahead: float
+    hand_flare: float
+    hand_roll: float
+    offset: np.ndarray
+
+
+class LiftOperator:
+    """Virtual operator for ``KaleidoBoxLift``: hug the box between the forearms/wrists, squeeze, lift, hold.
+
+    Phases: reach (both arms forward beside the box's side faces, the torso leaning over the table, forearms
+    sloping down across the upper part of the faces), close (forearms and wrists moved in against the two side
+    faces and pressed ``press_depth`` into the sponge: the skin-covered parts carry the squeeze, the tactile
+    admittance keeps it gentle), squeeze (a short settle of the grip), lift (the arms raised straight up as
+    they are at the grip), hold (kept there until the episode ends). The hands have no skin: each is turned
+    edge-on to the face and yawed slightly in, so it only stops the held box from pivoting forward about the
+    forearm contacts. The plan uses the box pose first seen (world-fixed, re-expressed in the swaying pelvis
+    frame) and its size (``env.model`` geom size of the box), so it works for every lift box width.
+
+    Args:
+        env: the (unwrapped) ``KaleidoBoxEnv`` whose controller's retargeter and robot arm models are used.
+        rng: source of the human variation.
+    """
+
+    SKIN_RADIUS = 0.049
+    """Forearm capsule radius plus the taxel offset: the skin surface's distance from the forearm axis [m]."""
+
+    def __init__(self, env, rng: np.random.Generator):
+        self.env = env
+        self.rng = rng
+        self.plan: LiftPlan | None = None
+
+    def reset(self) -> None:
+        """Draw this episode's human variation."""
+        rng = self.rng
+        jit = lambda: float(rng.uniform(0.85, 1.15))  # noqa: E731
+        t_reach = 3.2 * jit()
+        t_close = t_reach + 1.5 * jit()
+        t_squeeze = t_close + 0.6 * jit()
+        self.plan = LiftPlan(
+            t_reach=t_reach,
+            t_close=t_close,
+            t_squeeze=t_squeeze,
+            t_lift=t_squeeze + 2.0 * jit(),
+            open_gap=float(rng.uniform(0.06, 0.08)),
+            press_depth=float(rng.uniform(0.022, 0.028)),
+            lift_height=float(rng.uniform(0.19, 0.21)),
+            grasp_drop=float(rng.uniform(0.025, 0.035)),
+            forearm_slope=float(np.deg2rad(rng.uniform(45.0, 55.0))),
+            wrist_ahead=float(rng.uniform(0.02, 0.04)),
+            hand_flare=float(rng.uniform(0.10, 0.16)),
+            hand_roll=float(np.deg2rad(rng.uniform(85.0, 95.0))),
+            offset=np.r_[rng.normal(0.0, 0.008, size=2), rng.normal(0.0, 0.005)],
+        )
+        self._box0 = None
+        self._grip: dict[str, dict[str, np.ndarray]] = {}
+
+    def _box_in_pelvis(self):
+        """The box centre as first seen, in the current pelvis frame, and its half sizes.
+
+        The first sight is kept in the world (the box stands still until touched): the pelvis sways back as
+        the torso leans over the table, and a plan frozen in the pelvis frame would drift back with it.
+        """
+        env = self.env
+        d = env.data
+        if self._box0 is None:
+            self._box0 = (d.body("box").xpos.copy(), env.model.geom_size[env.model.geom("box").id].copy())
+        pel = d.body("pelvis")
+        R = pel.xmat.reshape(3, 3)
+        return R.T @ (self._box0[0] - pel.xpos), self._box0[1]
+
+    def _site_world(self, name: str) -> np.ndarray:
+        return self.env.data.site(name).xpos.copy()
+
+    def _to_pelvis(self, p: np.ndarray) -> np.ndarray:
+        pel = self.env.data.body("pelvis")
+        return pel.xmat.reshape(3, 3).T @ (p - pel.xpos)
+
+    def robot_targets(self, t: float) -> ArmTargets:
+        """The planned robot elbow/wrist targets at time ``t`` [s] since the episode start (pelvis frame)."""
+        if self.plan is None:
+            raise TactError("call reset() before asking the operator for targets")
+        pl = self.plan
+        ctrl = self.env.controller
+        centre, half = self._box_in_pelvis()
+        rest = ctrl.retargeter.map(ctrl.rest_action)
+        fore = np.array([np.cos(pl.forearm_slope), 0.0, -np.sin(pl.forearm_slope)])  # elbow -> wrist
+        sides = {}
+        for s in ("l", "r"):
+            side = SIDE_NAMES[s]
+            arm = ctrl.robot_arms[side]
+            ysign = 1.0 if s == "l" else -1.0
+            off = pl.offset * np.array([1.0, ysign, 1.0])
+            wrist_grasp = (
+                np.array([centre[0] + pl.wrist_ahead, 0.0, centre[2] + half[2] - pl.grasp_drop]) + off
+            )
+            elbow_grasp = wrist_grasp - arm.forearm_length * fore
+            y_open = ysign * (half[1] + self.SKIN_RADIUS + pl.open_gap)
+            y_press = ysign * (half[1] + self.SKIN_RADIUS - pl.press_depth)
+            lift = np.array([0.0, 0.0, pl.lift_height])
+            rest_t = rest.side(side)
+            if t < pl.t_reach:  # forward beside the box, leaning over the table
+                u = _smooth(t / pl.t_reach)
+                y = centre[1] + y_open
+                w = rest_t.wrist + u * (wrist_grasp + [0, y, 0] - rest_t.wrist)
+                e = rest_t.elbow + u * (elbow_grasp + [0, y, 0] - rest_t.elbow)
+            elif t < pl.t_squeeze:
+                u = _smooth((t - pl.t_reach) / (pl.t_close - pl.t_reach))
+                y = centre[1] + y_open + u * (y_press - y_open)
+                w = wrist_grasp + [0, y, 0]
+                e = elbow_grasp + [0, y, 0]
+            else:
+                # Lift the arms as they are when the grip is made (the leaning robot may not quite reach the
+                # planned pose): keep the forearms' slope, so the pinched box is not rotated with them, and
+                # keep the inward press that makes the squeeze.
+                if s not in self._grip:
+                    self._grip[s] = {k: self._site_world(f"{s}_{k}") for k in ("elbow", "wrist")}
+                v = _smooth((t - pl.t_squeeze) / (pl.t_lift - pl.t_squeeze))
+                y = centre[1] + y_press
+                w = self._to_pelvis(self._grip[s]["wrist"]) + v * lift
+                e = self._to_pelvis(self._grip[s]["elbow"]) + v * lift
+                w[1], e[1] = y, y
+            # The hand continues the forearm, edge-on to the face (finger side away) and yawed slightly in:
+            # it has no skin and stays clear of the face unless the held box starts to pivot forward about
+            # the forearm contacts, which it then stops.
+            x_ax = fore + np.array([0.0, -ysign * pl.hand_flare, 0.0])
+            x_ax /= np.linalg.norm(x_ax)
+            z_ax = np.array([0.0, ysign * np.sin(pl.hand_roll), np.cos(pl.hand_roll)])  # finger side away
+            z_ax = z_ax - (z_ax @ x_ax) * x_ax
+            z_ax /= np.linalg.norm(z_ax)
+            rot = np.column_stack([x_ax, np.cross(z_ax, x_ax), z_ax])
+            if t < pl.t_reach:  # turn the hand over on the way, not at once
+                rot = _slerp(rest_t.wrist_rot, rot, _smooth(t / pl.t_reach))
+            sides[side] = ArmTarget(elbow=e, wrist=w, wrist_rot=rot, gripper_opening=np.array(0.0))
         return ArmTargets(**sides)
 
     def act(self, t: float) -> np.ndarray:

@@ -63,8 +63,7 @@ class ReplayConfig(PreTrainedConfig):
         return None
 
     def get_optimizer_preset(self) -> AdamConfig:
-        """Adam with ``lr=0.0``: a placeholder, nothing is optimised."""
-        # Required by the base class; Replay has no parameters and is never trained.
+        """Adam with ``lr=0.0``: the base class requires a preset; Replay is never trained."""
         return AdamConfig(lr=0.0)
 
     def get_scheduler_preset(self) -> None:
