@@ -56,6 +56,39 @@ def elbow_position(
     return shoulder + a * u + r * perp
 
 
+class ScriptedOperator:
+    """Base of the scripted operators: plans robot arm targets, emits the human action that produces them.
+
+    Subclasses draw their per-episode plan in ``reset`` and implement ``robot_targets(t)``.
+
+    Args:
+        env: the (unwrapped) ``KaleidoBoxEnv`` whose controller's retargeter and robot arm models are used.
+        rng: source of the human variation.
+    """
+
+    def __init__(self, env, rng: np.random.Generator):
+        self.env = env
+        self.rng = rng
+        self.plan = None
+
+    def reset(self) -> None:
+        """Draw this episode's human variation."""
+        raise NotImplementedError
+
+    def robot_targets(self, t: float) -> ArmTargets:
+        """The planned robot elbow/wrist targets at time ``t`` [s] since the episode start (pelvis frame)."""
+        raise NotImplementedError
+
+    def act(self, t: float) -> np.ndarray:
+        """The human action (26,) at time ``t``: the plan through inverse retargeting, plus tracker noise."""
+        targets = self.robot_targets(t)
+        action = self.env.controller.retargeter.inverse_map(targets)
+        noise = np.zeros_like(action)
+        pos = np.r_[0:6, 12:18]
+        noise[pos] = self.rng.normal(0.0, TRACKER_NOISE, size=pos.size)
+        return (action + noise).astype(np.float32)
+
+
 @dataclasses.dataclass(frozen=True)
 class ReorientPlan:
     """Per-episode plan parameters of the reorientation operator (times [s], offsets [m])."""
@@ -71,7 +104,7 @@ class ReorientPlan:
     offset: np.ndarray
 
 
-class ReorientOperator:
+class ReorientOperator(ScriptedOperator):
     """Virtual operator for ``KaleidoBoxReorient``: reach the near face, push the top edge over, withdraw.
 
     Phases: approach (wrists above the box's near top edge), contact (the skin on the wrists' undersides
@@ -87,10 +120,7 @@ class ReorientOperator:
     WRIST_SKIN_RADIUS = 0.044
     """Wrist capsule radius plus the taxel offset: the skin surface's distance from the wrist axis [m]."""
 
-    def __init__(self, env, rng: np.random.Generator):
-        self.env = env
-        self.rng = rng
-        self.plan: ReorientPlan | None = None
+    plan: ReorientPlan | None
 
     def reset(self) -> None:
         """Draw this episode's human variation."""
@@ -184,15 +214,6 @@ class ReorientOperator:
             sides[side] = ArmTarget(elbow=elbow, wrist=w, wrist_rot=np.eye(3), gripper_opening=np.array(1.0))
         return ArmTargets(**sides)
 
-    def act(self, t: float) -> np.ndarray:
-        """The human action (26,) at time ``t``: the plan through inverse retargeting, plus tracker noise."""
-        targets = self.robot_targets(t)
-        action = self.env.controller.retargeter.inverse_map(targets)
-        noise = np.zeros_like(action)
-        pos = np.r_[0:6, 12:18]
-        noise[pos] = self.rng.normal(0.0, TRACKER_NOISE, size=pos.size)
-        return (action + noise).astype(np.float32)
-
 
 @dataclasses.dataclass(frozen=True)
 class LiftPlan:
@@ -213,7 +234,7 @@ class LiftPlan:
     offset: np.ndarray
 
 
-class LiftOperator:
+class LiftOperator(ScriptedOperator):
     """Virtual operator for ``KaleidoBoxLift``: hug the box between the forearms/wrists, squeeze, lift, hold.
 
     Phases: reach (both arms forward beside the box's side faces, the torso leaning over the table, forearms
@@ -233,10 +254,7 @@ class LiftOperator:
     SKIN_RADIUS = 0.049
     """Forearm capsule radius plus the taxel offset: the skin surface's distance from the forearm axis [m]."""
 
-    def __init__(self, env, rng: np.random.Generator):
-        self.env = env
-        self.rng = rng
-        self.plan: LiftPlan | None = None
+    plan: LiftPlan | None
 
     def reset(self) -> None:
         """Draw this episode's human variation."""
@@ -341,15 +359,6 @@ class LiftOperator:
                 rot = _slerp(rest_t.wrist_rot, rot, _smooth(t / pl.t_reach))
             sides[side] = ArmTarget(elbow=e, wrist=w, wrist_rot=rot, gripper_opening=np.array(0.0))
         return ArmTargets(**sides)
-
-    def act(self, t: float) -> np.ndarray:
-        """The human action (26,) at time ``t``: the plan through inverse retargeting, plus tracker noise."""
-        targets = self.robot_targets(t)
-        action = self.env.controller.retargeter.inverse_map(targets)
-        noise = np.zeros_like(action)
-        pos = np.r_[0:6, 12:18]
-        noise[pos] = self.rng.normal(0.0, TRACKER_NOISE, size=pos.size)
-        return (action + noise).astype(np.float32)
 
 
 def box_pose(env) -> tuple[np.ndarray, np.ndarray]:
