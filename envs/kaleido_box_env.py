@@ -70,7 +70,8 @@ ACTION_LOW = np.array(
 ACTION_HIGH = np.array(
     [1.2, 1.0, 1.0] * 2 + [1.0] * 6 + [1.2, 1.0, 1.0] * 2 + [1.0] * 6 + [1.0, 1.0], dtype=np.float32
 )
-"""Action bounds: human elbow/wrist positions relative to the human waist [m], rot6d entries, grip triggers."""
+"""Action bounds: human elbow/wrist positions relative to the human waist [m], rot6d entries, grip
+triggers."""
 
 ROT6D_EPS = 1e-6
 """A wrist rot6d whose first column, or the second column's part orthogonal to it, is shorter than this does
@@ -104,22 +105,25 @@ class KaleidoBoxEnv(gym.Env):
 
     Tasks (``task``):
 
-    | task | goal | failure |
-    |---|---|---|
-    | ``reorient`` (``KaleidoBoxReorient-v0``) | tilt the upright box >= 80 deg onto a side face, resting and still | box off the table or lifted clear > 0.5 s, robot falls |
-    | ``lift`` (``KaleidoBoxLift-v0``) | hold the fragile box >= 0.10 m above the table for 3 s | dropped, crushed (> 80 N for > 0.3 s), robot falls |
-    | ``carry`` (``KaleidoBoxCarry-v0``) | lift, then keep holding while the env walks the robot 1 m | as lift |
+    - ``reorient`` (``KaleidoBoxReorient-v0``): tilt the upright box >= 80 deg onto a side face, resting and
+      still. Fails when the box leaves the table or is lifted clear > 0.5 s, or the robot falls.
+    - ``lift`` (``KaleidoBoxLift-v0``): hold the fragile box >= 0.10 m above the table for 3 s. Fails when it
+      is dropped or crushed (> 80 N for > 0.3 s), or the robot falls.
+    - ``carry`` (``KaleidoBoxCarry-v0``): lift, then keep holding while the env walks the robot 1 m; fails as
+      lift.
 
     ## Action space
     ``Box(26,)`` float32 (``lerobot_tact.features``): l_elbow xyz, l_wrist xyz, l_wrist rot6d, r_elbow xyz,
-    r_wrist xyz, r_wrist rot6d [m, relative to the human waist], l_grip, r_grip [0..1]. Out-of-bounds actions are
-    clipped (counted in ``info["action_clipped"]``); a degenerate wrist rot6d (e.g. all zeros) keeps that wrist's
-    previous orientation command (``info["rot6d_held"]``); wrong shapes and NaN/inf raise ``ValueError``.
+    r_wrist xyz, r_wrist rot6d [m, relative to the human waist], l_grip, r_grip [0..1]. Out-of-bounds actions
+    are clipped (counted in ``info["action_clipped"]``); a degenerate wrist rot6d (e.g. all zeros) keeps that
+    wrist's previous orientation command (``info["rot6d_held"]``); wrong shapes and NaN/inf raise
+    ``ValueError``.
 
     ## Observation space
     ``Dict``: ``agent_pos`` (16,) arm joints [rad] (left 7, right 7) and gripper openings [0..1];
-    ``pixels`` ``{"head": (96, 128, 3) uint8}`` head camera; ``tactile`` (326,) float32 = 163 touch intensities
-    [mm of virtual indentation] then 163 proximity intensities [0..1] ((163,) with ``tactile_mode="touch"``).
+    ``pixels`` ``{"head": (96, 128, 3) uint8}`` head camera; ``tactile`` (326,) float32 = 163 touch
+    intensities [mm of virtual indentation] then 163 proximity intensities [0..1] ((163,) with
+    ``tactile_mode="touch"``).
 
     ## Rewards
     Sum of ``info["reward_*"]``: reorient: ``reward_tilt`` (0.1 x tilt / 90 deg), ``reward_success`` (1),
@@ -146,7 +150,7 @@ class KaleidoBoxEnv(gym.Env):
     | ``admittance`` | True | tactile admittance on/off (reset option too) |
     | ``calibration`` | HRC defaults | operator calibration: a ``Calibration`` or a JSON path (reset option) |
     | ``render_size`` | (240, 320) | ``render()`` frame size |
-    | ``ik_backend`` | ``"fast"`` | ``fast`` (mink's QP assembled from MuJoCo Jacobians, ~3x faster) or ``mink`` |
+    | ``ik_backend`` | ``"fast"`` | ``fast`` (mink's QP from MuJoCo Jacobians, ~3x faster) or ``mink`` |
 
     ## Version history
     * v0: initial release.
@@ -343,7 +347,7 @@ class KaleidoBoxEnv(gym.Env):
         return obs, reward, terminated, False, info
 
     def _carry(self, status: TaskStatus) -> TaskStatus:
-        """Carry: start the walk after the box is held; succeed only when the walk is over and it is still held."""
+        """Carry: start the walk once the box is held; succeed when the walk is over and it is still held."""
         held = status.flags.get("box_height", 0.0) > 0.10
         if not self._walk_started and self.task._held_time >= CARRY_START_HOLD:
             self.controller.walk_to(*CARRY_WALK)
