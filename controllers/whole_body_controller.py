@@ -97,13 +97,18 @@ class WholeBodyControllerParams:
             raise TactError(f"admittance_period {self.admittance_period} [s] must be >= dt {self.dt}")
 
 
-def robot_arm_models(model: mujoco.MjModel, q_stand: np.ndarray) -> dict[str, ArmModel]:
-    """Robot shoulder centres (pelvis frame) and segment lengths, read off the model at ``q_stand``."""
+def _posed(model: mujoco.MjModel, q: np.ndarray):
+    """Model data at configuration ``q`` (kinematics only), its pelvis and the pelvis rotation matrix."""
     data = mujoco.MjData(model)
-    data.qpos[:] = q_stand
+    data.qpos[:] = q
     mujoco.mj_kinematics(model, data)
     pel = data.body("pelvis")
-    R = pel.xmat.reshape(3, 3)
+    return data, pel, pel.xmat.reshape(3, 3)
+
+
+def robot_arm_models(model: mujoco.MjModel, q_stand: np.ndarray) -> dict[str, ArmModel]:
+    """Robot shoulder centres (pelvis frame) and segment lengths, read off the model at ``q_stand``."""
+    data, pel, R = _posed(model, q_stand)
     arms = {}
     for s in SIDES:
         shoulder = R.T @ (data.body(f"{s}_shoulder_pitch_link").xpos - pel.xpos)
@@ -117,11 +122,7 @@ def robot_arm_models(model: mujoco.MjModel, q_stand: np.ndarray) -> dict[str, Ar
 
 def stand_arm_targets(model: mujoco.MjModel, q_stand: np.ndarray) -> ArmTargets:
     """The arm targets (pelvis frame) of the ``stand`` keyframe: the pose the rest action holds."""
-    data = mujoco.MjData(model)
-    data.qpos[:] = q_stand
-    mujoco.mj_kinematics(model, data)
-    pel = data.body("pelvis")
-    R = pel.xmat.reshape(3, 3)
+    data, pel, R = _posed(model, q_stand)
     sides = {}
     for s in SIDES:
         sides[_SIDE_NAME[s]] = ArmTarget(

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import os
 import pathlib
 import time
 
@@ -78,8 +79,9 @@ class RecordSummary:
         return self.kept / self.attempts if self.attempts else 0.0
 
 
-def _read_meta(root: pathlib.Path) -> list[dict]:
-    path = root / "meta" / EPISODES_META
+def read_episode_meta(root: str | os.PathLike) -> list[dict]:
+    """The per-episode metadata lines of ``meta/tact_episodes.jsonl`` ([] when there is none)."""
+    path = pathlib.Path(root) / "meta" / EPISODES_META
     if not path.exists():
         return []
     return [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
@@ -191,7 +193,7 @@ def record(
     base = env.unwrapped
     features = dataset_features(tactile_mode, obs_shape(base), video)
     ds = open_dataset(repo_id, root_path, features, base.layout, video)
-    done = _read_meta(root_path)
+    done = read_episode_meta(root_path)
     # Trust only episodes that made it into the dataset (a crash between save and metadata write loses one).
     done = [e for e in done if e["episode_index"] < ds.meta.total_episodes]
     summary = RecordSummary()

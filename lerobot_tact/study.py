@@ -237,10 +237,12 @@ class Study:
 
     def episodes(self) -> list[dict]:
         """The recorded demonstrations' metadata (``meta/tact_episodes.jsonl``), one dict per episode."""
-        path = self.data_root / "meta" / "tact_episodes.jsonl"
-        if not path.is_file():
+        from lerobot_tact.recording import read_episode_meta
+
+        episodes = read_episode_meta(self.data_root)
+        if not episodes:
             raise TactError(f"no demonstrations at {self.data_root}: run the record stage first")
-        return [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
+        return episodes
 
     # -------------------------------------------------------------- train
     def checkpoint(self, run: str) -> pathlib.Path:

@@ -70,12 +70,12 @@ def run(args) -> int:
 
 
 def _record(args, root: pathlib.Path) -> dict:
-    from lerobot_tact.recording import record
+    from lerobot_tact.recording import read_episode_meta, record
 
     s = record(
         "KaleidoBoxReorient-v0", args.train_positions, args.episodes_per_position, REPO_ID, root, seed=0
     )
-    meta = [json.loads(x) for x in (root / "meta" / "tact_episodes.jsonl").read_text().splitlines() if x]
+    meta = read_episode_meta(root)
     print(f"demo: [record] {len(meta)} demonstrations in {root} ({s.kept} new, {s.rejected} rejected)")
     return {"episodes": len(meta), "new": s.kept, "rejected": s.rejected, "attempts": s.attempts}
 
