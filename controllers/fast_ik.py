@@ -63,7 +63,7 @@ import mujoco
 import numpy as np
 from mink import SE3, SO3
 
-from lerobot_tact.controllers.whole_body_ik import BASE_MODES, SIDES, IKParams, IKTargets
+from lerobot_tact.controllers.whole_body_ik import BASE_MODES, SIDES, IKParams, IKTargets, posture_costs
 from lerobot_tact.errors import TactError
 
 __all__ = ["FastWholeBodyIK"]
@@ -323,7 +323,7 @@ class FastWholeBodyIK:
         self._free_dofs = _index(free)
         mask = np.ones(nv)
         mask[self._free_dofs] = 0.0
-        self._posture_w2 = p.posture_cost * p.posture_cost
+        self._posture_w2 = posture_costs(model, p) ** 2
         self._posture_diag = self._posture_w2 * mask
         self._posture_target = q_init.copy()
 

@@ -30,6 +30,21 @@ joints get the whole correction the QP computes; needed for walking (with the me
 went into the base dofs and was thrown away, and the support leg sagged)."""
 
 
+WAIST_JOINTS = ("waist_yaw", "waist_pitch")
+"""Joints held by ``IKParams.waist_posture_cost``."""
+
+
+def posture_costs(model: mujoco.MjModel, params: IKParams) -> np.ndarray:
+    """Per-dof posture cost (nv,): ``posture_cost``, and ``waist_posture_cost`` on the ``WAIST_JOINTS``."""
+    cost = np.full(model.nv, params.posture_cost)
+    for name in WAIST_JOINTS:
+        jid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, name)
+        if jid < 0:
+            raise TactError(f"IK model has no joint {name!r} (needed by IKParams.waist_posture_cost)")
+        cost[model.jnt_dofadr[jid]] = params.waist_posture_cost
+    return cost
+
+
 @dataclasses.dataclass(frozen=True)
 class IKParams:
     """Task weights of the whole-body IK (dimensionless QP costs unless noted).
@@ -43,6 +58,10 @@ class IKParams:
         wrist_position_cost: wrist position tasks (relative to the pelvis).
         wrist_orientation_cost: wrist orientation tasks (low: defines forearm roll only).
         posture_cost: posture task on all joints.
+        waist_posture_cost: posture task on the waist joints (``WAIST_JOINTS``), replacing ``posture_cost``
+            there: the arm targets are relative to the pelvis, so without it the waist is a free redundancy
+            and the IK leans the torso far over to shave millimetres off the elbow/wrist residuals (the
+            authors' mc_rtc controller likewise weights the waist posture 100x).
         damping: Levenberg-Marquardt damping on all dofs.
         solver: QP solver name for qpsolvers (``daqp`` is the fast one).
     """
@@ -55,6 +74,7 @@ class IKParams:
     wrist_position_cost: float = 30.0
     wrist_orientation_cost: float = 0.5
     posture_cost: float = 0.05
+    waist_posture_cost: float = 2.0
     damping: float = 1e-3
     solver: str = "daqp"
 
@@ -163,7 +183,7 @@ class WholeBodyIK:
             )
             for s in SIDES
         }
-        self.posture_task = mink.PostureTask(model, cost=p.posture_cost)
+        self.posture_task = mink.PostureTask(model, cost=posture_costs(model, p))
         self.posture_task.set_target(q_init)
         self.tasks = [
             self.com_task,

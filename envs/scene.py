@@ -23,16 +23,19 @@ TABLE_HEIGHT = 0.76
 TABLE_SIZE = (0.70, 1.20)
 """Table top depth (x) and width (y) [m]; wide enough for the lateral box positions p in [-0.25, 0.25] m."""
 
-TABLE_NEAR_EDGE_X = 0.26
-"""x of the table's near edge [m]: just clear of the robot's knees."""
+TABLE_NEAR_EDGE_X = 0.24
+"""x of the table's near edge [m]: 13 cm clear of the standing robot's thighs."""
 
-BOX_X = 0.35
-"""x of the box centre [m]: its top edge is within hand reach of the standing robot."""
+BOX_X = {"reorient": 0.34, "lift": 0.35}
+"""x of the box centre per task box [m]: the reorientation box's upper side faces and the lift box's side
+faces are within the arms' reach (0.55 m from a shoulder 1.43 m above the floor) of the standing robot."""
 
-REORIENT_BOX_SIZE = (0.12, 0.28, 0.34)
-"""Reorientation box (depth x, width y, height z) [m]: upright, taller than deep, so tipping it 90 degrees
-over its far bottom edge lays it on its back (it tips past 19 degrees); its top edge is at the robot's
-chest height."""
+REORIENT_BOX_SIZE = (0.14, 0.12, 0.40)
+"""Reorientation box (depth x, width y, height z) [m]: upright, tall and narrow across the robot, so a push
+on the upper part of a side face tips it sideways over its other bottom edge (past 17 degrees) onto that
+side face; deeper than wide, so it does not tip forward under a sideways push. Its top is at the robot's
+chest height. The narrow width makes the task position-sensitive: an arm placed for a box a few
+centimetres off meets its near face or top instead of its side and tips it forward (a failure)."""
 
 REORIENT_BOX_MASS = 1.0
 """Reorientation box mass [kg] (a light cardboard box)."""
@@ -221,7 +224,7 @@ def _add_world(spec: mujoco.MjSpec, opts: SceneOptions) -> None:
     )
 
     sx, sy, sz = opts.box_size
-    box = spec.worldbody.add_body(name=names.BOX_BODY, pos=[BOX_X, 0.0, TABLE_HEIGHT + sz / 2])
+    box = spec.worldbody.add_body(name=names.BOX_BODY, pos=[BOX_X[opts.box], 0.0, TABLE_HEIGHT + sz / 2])
     box.add_freejoint(name=names.BOX_JOINT)
     g = box.add_geom(
         name=names.BOX_GEOM,

@@ -21,7 +21,11 @@ FALL_TORSO_TILT = np.deg2rad(40.0)
 """... or its torso tilts more than this from upright [rad]."""
 
 REORIENT_SUCCESS_TILT = np.deg2rad(80.0)
-"""Box tilt that counts as laid on its side [rad] (the task asks for 90 degrees)."""
+"""Box tilt that counts as laid down [rad] (the task asks for 90 degrees)."""
+
+SIDE_FACE_TOLERANCE = np.deg2rad(15.0)
+"""The box lies on a side face (one of its two +-y faces, the faces the robot sees from the sides) when its
+own y axis is within this of vertical [rad]; tipped forward or back, it lies on a +-x face instead."""
 
 STILL_LINEAR_SPEED = 0.05
 STILL_ANGULAR_SPEED = 0.5
@@ -51,7 +55,7 @@ class TaskStatus:
     Attributes:
         success: the task is accomplished.
         failed: the episode cannot succeed any more (a reason is given).
-        reason: failure reason (``fall``, ``box_off_table``, ``lifted_clear``, ``dropped``,
+        reason: failure reason (``fall``, ``box_off_table``, ``lifted_clear``, ``wrong_face``, ``dropped``,
             ``crushed``) or "".
         flags: task flags for ``info`` (``box_tilt`` [deg], ``dropped``, ``crushed``, ...).
         rewards: reward terms; the env reward is their sum.
@@ -72,7 +76,7 @@ def robot_fallen(model: mujoco.MjModel, data: mujoco.MjData) -> bool:
 
 
 def box_state(model: mujoco.MjModel, data: mujoco.MjData) -> dict:
-    """Box pose quantities: tilt [rad], lowest corner height [m], speeds, centre."""
+    """Box pose quantities: tilt [rad], side-face angle [rad], lowest corner height [m], speeds, centre."""
     b = data.body(names.BOX_BODY)
     R = b.xmat.reshape(3, 3)
     half = model.geom_size[model.geom(names.BOX_GEOM).id]
@@ -82,6 +86,7 @@ def box_state(model: mujoco.MjModel, data: mujoco.MjData) -> dict:
     mujoco.mj_objectVelocity(model, data, mujoco.mjtObj.mjOBJ_BODY, b.id, vel, 0)
     return {
         "tilt": float(np.arccos(np.clip(R[2, 2], -1.0, 1.0))),
+        "side_face_angle": float(np.arccos(np.clip(abs(R[2, 1]), 0.0, 1.0))),
         "lowest": float(world[:, 2].min()),
         "centre": b.xpos.copy(),
         "lin_speed": float(np.linalg.norm(vel[3:])),
@@ -110,10 +115,16 @@ def robot_box_normal_force(model: mujoco.MjModel, data: mujoco.MjData) -> float:
 
 
 class ReorientTask:
-    """Tilt the upright box 90 degrees onto its side, keeping it on the table (paper appendix)."""
+    """Tip the upright box 90 degrees sideways onto a side face, keeping it on the table (paper appendix).
+
+    Success: the box lies still on one of its side faces (``SIDE_FACE_TOLERANCE``), tilted at least
+    ``REORIENT_SUCCESS_TILT``, on the table, robot standing. Failure: robot fall, box off the table, box
+    lifted clear of the table for ``LIFTED_CLEAR_TIME``, or box laid down still on a wrong face
+    (``wrong_face``: tipped forward or back instead of sideways).
+    """
 
     name = "reorient"
-    description = "Tilt the upright box on the table by 90 degrees onto its side using both arms."
+    description = "Tip the upright box on the table 90 degrees sideways onto its side using both arms."
 
     def reset(self) -> None:
         """Clear timers."""
@@ -123,20 +134,30 @@ class ReorientTask:
         """Evaluate after an env step of length ``dt`` [s]."""
         s = box_state(model, data)
         fall = robot_fallen(model, data)
-        on_table = over_table(s["centre"]) and s["lowest"] > TABLE_HEIGHT - 0.03
+        on_table = over_table(s["centre"]) and s["centre"][2] > TABLE_HEIGHT
         clear = s["lowest"] > TABLE_HEIGHT + LIFTED_CLEAR_HEIGHT
         self._clear_time = self._clear_time + dt if clear else 0.0
         resting = abs(s["lowest"] - TABLE_HEIGHT) < ON_TABLE_TOLERANCE
         still = s["lin_speed"] < STILL_LINEAR_SPEED and s["ang_speed"] < STILL_ANGULAR_SPEED
-        success = (not fall) and s["tilt"] >= REORIENT_SUCCESS_TILT and resting and still and on_table
-        reason = (
-            "fall"
-            if fall
-            else "box_off_table"
-            if not on_table
-            else ("lifted_clear" if self._clear_time > LIFTED_CLEAR_TIME else "")
-        )
-        flags = {"box_tilt": float(np.rad2deg(s["tilt"])), "box_on_table": on_table, "fall": fall}
+        laid = s["tilt"] >= REORIENT_SUCCESS_TILT and resting and still and on_table
+        on_side = s["side_face_angle"] <= SIDE_FACE_TOLERANCE
+        success = (not fall) and laid and on_side
+        if fall:
+            reason = "fall"
+        elif not on_table:
+            reason = "box_off_table"
+        elif self._clear_time > LIFTED_CLEAR_TIME:
+            reason = "lifted_clear"
+        elif laid and not on_side:
+            reason = "wrong_face"
+        else:
+            reason = ""
+        flags = {
+            "box_tilt": float(np.rad2deg(s["tilt"])),
+            "box_on_side": bool(on_side),
+            "box_on_table": on_table,
+            "fall": fall,
+        }
         rewards = {
             "reward_tilt": 0.1 * min(s["tilt"] / (np.pi / 2), 1.0),
             "reward_success": 1.0 if success else 0.0,

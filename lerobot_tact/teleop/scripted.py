@@ -41,17 +41,39 @@ def _slerp(r0: np.ndarray, r1: np.ndarray, u: float) -> np.ndarray:
     return r0 @ Rotation.from_rotvec(u * rel).as_matrix()
 
 
+ELBOW_DOWN_OUT = (-0.2, 0.6, -1.0)
+"""Default elbow hint (x, y of the left arm, z) in the pelvis frame: down, out and a little back."""
+
+ELBOW_DOWN = (0.0, 0.3, -1.0)
+"""Elbow hint for reaching forward at chest height: the elbow hangs below the shoulder-wrist line."""
+
+
+def _through(a: np.ndarray, b: np.ndarray, c: np.ndarray, u: float, split: float) -> np.ndarray:
+    """Smooth path a -> b over the first ``split`` of u in [0, 1], then b -> c."""
+    if u < split:
+        return a + _smooth(u / split) * (b - a)
+    return b + _smooth((u - split) / (1.0 - split)) * (c - b)
+
+
 def elbow_position(
-    shoulder: np.ndarray, wrist: np.ndarray, upper: float, fore: float, side: str
+    shoulder: np.ndarray,
+    wrist: np.ndarray,
+    upper: float,
+    fore: float,
+    side: str,
+    hint: tuple[float, float, float] = ELBOW_DOWN_OUT,
 ) -> np.ndarray:
-    """Elbow on the two-sphere circle between shoulder and wrist, dropped down and out: a natural arm pose."""
+    """Elbow on the two-sphere circle between shoulder and wrist, nearest the ``hint`` direction.
+
+    ``hint`` is given for the left arm; its y is mirrored for the right arm (``side`` ``"r"``).
+    """
     d = wrist - shoulder
     dist = float(np.clip(np.linalg.norm(d), 1e-6, upper + fore - 1e-4))
     u = d / np.linalg.norm(d)
     a = (upper**2 - fore**2 + dist**2) / (2 * dist)
     r = np.sqrt(max(upper**2 - a**2, 0.0))
-    hint = np.array([-0.2, 0.6 if side == "l" else -0.6, -1.0])
-    perp = hint - (hint @ u) * u
+    h = np.array(hint) * np.array([1.0, 1.0 if side == "l" else -1.0, 1.0])
+    perp = h - (h @ u) * u
     perp /= np.linalg.norm(perp)
     return shoulder + a * u + r * perp
 
@@ -91,26 +113,44 @@ class ScriptedOperator:
 
 @dataclasses.dataclass(frozen=True)
 class ReorientPlan:
-    """Per-episode plan parameters of the reorientation operator (times [s], offsets [m])."""
+    """Per-episode plan parameters of the reorientation operator (times [s], distances [m], angles [rad])."""
 
     t_approach: float
     t_contact: float
     t_push: float
+    t_lower: float
+    t_release: float
     t_withdraw: float
-    hand_gap: float
-    reach_over: float
+    push_gap: float
+    catch_gap: float
     press_depth: float
-    push_depth: float
+    push_margin: float
+    catch_margin: float
+    x_in: float
+    push_angle: float
+    catch_lead: float
+    release_angle: float
     offset: np.ndarray
 
 
 class ReorientOperator(ScriptedOperator):
-    """Virtual operator for ``KaleidoBoxReorient``: reach the near face, push the top edge over, withdraw.
+    """Virtual operator for ``KaleidoBoxReorient``: tip the box sideways with one arm, catch with the other.
 
-    Phases: approach (wrists above the box's near top edge), contact (the skin on the wrists' undersides
-    pressed onto the top face just past the near edge), tilt (drag the top forward and slightly up along the
-    tipping arc until the box is past its tipping angle; the box pivots on its far bottom edge and stays on
-    the table), withdraw (arms back to rest while the box settles on its side).
+    The arm on the box's side (the left one for p >= ``PUSHER_SWITCH_P``, else the right one) pushes the
+    upper part of the box's outer side face with the skin of its wrist, so the box tips over its inner
+    bottom edge toward the middle; the other arm waits beside the inner side face near the top, keeps a
+    little ahead of the tipping face while the box is pushed, then carries the falling box on its wrist
+    skin down to a release angle, slides out past the box's top end and lets it settle on its side.
+
+    Phases: approach (both wrists in front of their side faces, then beside them), contact (the pusher's
+    wrist pressed ``press_depth`` onto the outer face), push (the pusher follows the tipping arc of its
+    contact point up to ``push_angle``, and on for up to ``PUSH_EXTRA_TIME`` while the box has not tipped:
+    a human would), lower and release (the catcher), withdraw (both arms back to rest).
+
+    The plan uses the box pose first seen, frozen in the pelvis frame, and the box size (``env.model``),
+    so it works for every box size scale. Arms reach the box's near half (``x_in`` behind its near face):
+    the arms are short for a box 0.34 m ahead. Elbows hang below the shoulder-wrist line; hands point
+    forward so they pass beside the box.
 
     Args:
         env: the (unwrapped) ``KaleidoBoxEnv`` whose controller's retargeter and robot arm models are used.
@@ -120,41 +160,59 @@ class ReorientOperator(ScriptedOperator):
     WRIST_SKIN_RADIUS = 0.044
     """Wrist capsule radius plus the taxel offset: the skin surface's distance from the wrist axis [m]."""
 
+    PUSHER_SWITCH_P = -0.05
+    """Boxes at p >= this [m] are pushed by the left arm, others by the right; between the training positions,
+    so every demonstration at one position uses the same arm."""
+
+    TIPPED_ANGLE = 30.0
+    """Box tilt past which the push is over [deg] (the box tips over on its own past 17 degrees)."""
+
     plan: ReorientPlan | None
 
     def reset(self) -> None:
         """Draw this episode's human variation."""
         rng = self.rng
         jit = lambda: float(rng.uniform(0.85, 1.15))  # noqa: E731
+        uni = lambda lo, hi: float(rng.uniform(lo, hi))  # noqa: E731
         t_approach = 2.0 * jit()
         t_contact = t_approach + 1.0 * jit()
-        t_push = t_contact + 2.5 * jit()
         self.plan = ReorientPlan(
             t_approach=t_approach,
             t_contact=t_contact,
-            t_push=t_push,
-            t_withdraw=t_push + 2.0 * jit(),
-            hand_gap=float(rng.uniform(0.06, 0.09)),
-            reach_over=float(rng.uniform(0.07, 0.10)),
-            press_depth=float(rng.uniform(0.004, 0.010)),
-            push_depth=float(rng.uniform(0.20, 0.24)),
-            offset=rng.normal(0.0, 0.01, size=3),
+            t_push=t_contact + 2.0 * jit(),
+            t_lower=1.5 * jit(),
+            t_release=0.6 * jit(),
+            t_withdraw=1.5 * jit(),
+            push_gap=uni(0.04, 0.06),
+            catch_gap=uni(0.015, 0.03),
+            press_depth=uni(0.004, 0.010),
+            push_margin=uni(0.04, 0.07),
+            catch_margin=uni(0.05, 0.08),
+            x_in=uni(0.015, 0.03),
+            push_angle=np.deg2rad(uni(28.0, 34.0)),
+            catch_lead=np.deg2rad(uni(6.0, 10.0)),
+            release_angle=np.deg2rad(uni(38.0, 44.0)),
+            offset=rng.normal(0.0, 0.008, size=3),
         )
-        self._pushed = False
         self._box0 = None
+        self._pushed_at: float | None = None
+        self._phase_start: dict[str, tuple] = {}
         self._last_wrist: dict[str, np.ndarray] = {}
-        self._withdraw_from: dict | None = None
+        self._catch_angle = 0.0
 
-    def _box_in_pelvis(self):
+    def _box_in_pelvis(self) -> tuple[np.ndarray, np.ndarray, float, float]:
+        """Box centre as first seen (pelvis frame), half sizes, first world y, and its tilt now [deg]."""
         env = self.env
         d = env.data
         pel = d.body("pelvis")
-        R = pel.xmat.reshape(3, 3)
         box = d.body("box")
-        half = env.model.geom_size[env.model.geom("box").id]
-        centre = R.T @ (box.xpos - pel.xpos)
-        tilt = np.degrees(np.arccos(np.clip(box.xmat.reshape(3, 3)[2, 2], -1, 1)))
-        return centre, half, tilt
+        if self._box0 is None:
+            centre = pel.xmat.reshape(3, 3).T @ (box.xpos - pel.xpos)
+            half = env.model.geom_size[env.model.geom("box").id].copy()
+            self._box0 = (centre, half, float(box.xpos[1]))
+        tilt = float(np.degrees(np.arccos(np.clip(box.xmat.reshape(3, 3)[2, 2], -1.0, 1.0))))
+        centre, half, y_world = self._box0
+        return centre.copy(), half, y_world, tilt
 
     def robot_targets(self, t: float) -> ArmTargets:
         """The planned robot elbow/wrist targets at time ``t`` [s] since the episode start (pelvis frame)."""
@@ -162,55 +220,71 @@ class ReorientOperator(ScriptedOperator):
             raise TactError("call reset() before asking the operator for targets")
         pl = self.plan
         ctrl = self.env.controller
-        centre, half, tilt = self._box_in_pelvis()
-        if self._box0 is None:  # plan from the box as first seen; it moves once touched
-            self._box0 = (centre.copy(), half.copy())
-        centre, half = self._box0
-        near_x = centre[0] - half[0]
-        top_z = centre[2] + half[2]
+        centre, half, y_world, tilt = self._box_in_pelvis()
+        if self._pushed_at is None and (tilt > self.TIPPED_ANGLE or t >= pl.t_push + PUSH_EXTRA_TIME):
+            self._pushed_at = t
+        pusher = "l" if y_world >= self.PUSHER_SWITCH_P else "r"
+        toward = -1.0 if pusher == "l" else 1.0  # the box top moves toward `toward` * y
+        pivot_y = centre[1] + toward * half[1]  # the inner bottom edge the box tips over
+        table_z = centre[2] - half[2]
+        x = centre[0] - half[0] + pl.x_in
+
+        def on_arc(a: float, b: float, angle: float) -> np.ndarray:
+            """Point (a along the tipping direction, b up) from the pivot edge, the box tipped by angle."""
+            along = a * np.cos(angle) + b * np.sin(angle)
+            up = -a * np.sin(angle) + b * np.cos(angle)
+            return np.array([x, pivot_y + toward * along, table_z + up]) + pl.offset
+
+        r = self.WRIST_SKIN_RADIUS
+        outer = 2 * half[1]  # the pusher's face, from the pivot edge
+        if self._pushed_at is None:
+            u = max(t - pl.t_contact, 0.0) / (pl.t_push - pl.t_contact)
+            push = pl.push_angle * (_smooth(u) if u <= 1.0 else u)
         rest = ctrl.retargeter.map(ctrl.rest_action)
-        if tilt > 30.0:
-            self._pushed = True
         sides = {}
         for s in ("l", "r"):
             side = SIDE_NAMES[s]
-            arm = ctrl.robot_arms[side]
-            sh = np.asarray(arm.shoulder)
-            ysign = 1.0 if s == "l" else -1.0
-            y = centre[1] + ysign * pl.hand_gap
-            # The wrists' undersides (skin) land on the top face just past the near edge, pressed a little
-            # into the sponge, then drag the top forward and up along the tipping arc of the near top edge.
-            touch = np.array([near_x + pl.reach_over, y, top_z + self.WRIST_SKIN_RADIUS - pl.press_depth])
-            touch = touch + pl.offset
-            pre = touch + np.array([0.0, 0.0, 0.06])
-            high = (
-                np.array([near_x - 0.10, y, top_z + 0.14]) + pl.offset
-            )  # over the near edge, clear of the box
-            pushed = touch + np.array([pl.push_depth, 0.0, 0.015])
             rest_w = rest.side(side).wrist
+            if s == pusher:
+                height = 2 * half[2] - pl.push_margin
+                pre = on_arc(-(outer + r + pl.push_gap), height, 0.0)
+                touch = on_arc(-(outer + r - pl.press_depth), height, 0.0)
+            else:
+                height = 2 * half[2] - pl.catch_margin
+                pre = touch = on_arc(r + pl.catch_gap, height, 0.0)
+            front = pre + np.array([-0.12, 0.0, 0.03])  # in front of the face: reach in past the near edge
             if t < pl.t_approach / 2:
-                w = rest_w + _smooth(2 * t / pl.t_approach) * (high - rest_w)
+                w = rest_w + _smooth(2 * t / pl.t_approach) * (front - rest_w)
             elif t < pl.t_approach:
-                w = high + _smooth(2 * t / pl.t_approach - 1) * (pre - high)
+                w = front + _smooth(2 * t / pl.t_approach - 1) * (pre - front)
             elif t < pl.t_contact:
                 w = pre + _smooth((t - pl.t_approach) / (pl.t_contact - pl.t_approach)) * (touch - pre)
-            elif not self._pushed and t < pl.t_push + PUSH_EXTRA_TIME:
-                # Keep pushing along the same line until the box is past its tipping angle (a human would).
-                u = (t - pl.t_contact) / (pl.t_push - pl.t_contact)
-                w = touch + (_smooth(u) if u <= 1.0 else u) * (pushed - touch)
-            else:
-                if self._withdraw_from is None:
-                    self._withdraw_from = {"t": t}
-                t0 = self._withdraw_from["t"]
-                start = self._withdraw_from.setdefault(s, self._last_wrist.get(s, touch))
-                lifted = start + np.array([0.0, 0.0, 0.12])  # lift off first: never drag the box back
-                u = (t - t0) / (pl.t_withdraw - pl.t_push)
-                if u < 0.4:
-                    w = start + _smooth(u / 0.4) * (lifted - start)
-                else:
-                    w = lifted + _smooth((u - 0.4) / 0.6) * (rest_w - lifted)
+            elif s == pusher:
+                if self._pushed_at is None:
+                    w = on_arc(-(outer + r - pl.press_depth), height, push)
+                else:  # back off the face, then to rest
+                    t0, start = self._phase_start.setdefault(s, (t, self._last_wrist.get(s, touch)))
+                    back = start + np.array([0.0, -toward * 0.08, 0.04])
+                    u = (t - t0) / pl.t_withdraw
+                    w = _through(start, back, rest_w, u, 0.4)
+            elif self._pushed_at is None:  # keep just ahead of the tipping face
+                self._catch_angle = push + pl.catch_lead
+                w = on_arc(r + pl.catch_gap, height, self._catch_angle)
+            else:  # carry the falling box down to the release angle, slide out past its top end, to rest
+                t0, angle0 = self._phase_start.setdefault(s, (t, self._catch_angle))
+                u = (t - t0) / pl.t_lower
+                angle = angle0 + _smooth(u) * max(pl.release_angle - angle0, 0.0)
+                w = on_arc(r + pl.catch_gap, height, angle)
+                if u > 1.0:
+                    along_face = np.array([0.0, toward * np.sin(angle), np.cos(angle)])
+                    out = 0.14 * along_face + [0.0, toward * 0.03, 0.0]
+                    v = (t - t0 - pl.t_lower) / (pl.t_release + pl.t_withdraw)
+                    w = _through(w, w + out, rest_w, v, pl.t_release / (pl.t_release + pl.t_withdraw))
             self._last_wrist[s] = w
-            elbow = elbow_position(sh, w, arm.upper_arm_length, arm.forearm_length, s)
+            arm = ctrl.robot_arms[side]
+            elbow = elbow_position(
+                np.asarray(arm.shoulder), w, arm.upper_arm_length, arm.forearm_length, s, hint=ELBOW_DOWN
+            )
             sides[side] = ArmTarget(elbow=elbow, wrist=w, wrist_rot=np.eye(3), gripper_opening=np.array(1.0))
         return ArmTargets(**sides)
 

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 import lerobot_tact  # noqa: F401  (gym ids)
-from lerobot_tact.teleop.scripted import ReorientOperator
+from lerobot_tact.teleop.scripted import LiftOperator
 
 
 @pytest.fixture(scope="module")
@@ -54,11 +54,12 @@ def test_recovers_from_a_10_Ns_push_on_the_pelvis(env, direction):
     assert np.linalg.norm((env.data.subtree_com[pel] - com0)[:2]) < 0.03  # back over its feet
 
 
-def _reorient_contact(admittance: bool) -> tuple[float, float, bool]:
-    e = gym.make("lerobot_tact/KaleidoBoxReorient-v0", max_episode_steps=150, admittance=admittance)
+def _squeeze_contact(admittance: bool) -> tuple[float, float, bool]:
+    """Scripted lift of the medium box (the forearms squeeze it): peak admittance shift, peak arm force, success."""
+    e = gym.make("lerobot_tact/KaleidoBoxLift-v0", max_episode_steps=150, admittance=admittance)
     base = e.unwrapped
-    e.reset(seed=0, options={"box_position": 0.0})
-    op = ReorientOperator(base, np.random.default_rng(0))
+    e.reset(seed=0, options={"box_position": 0.0, "box_width": 0.27})
+    op = LiftOperator(base, np.random.default_rng(0))
     op.reset()
     shift = force = 0.0
     for k in range(150):
@@ -75,8 +76,8 @@ def _reorient_contact(admittance: bool) -> tuple[float, float, bool]:
 
 
 def test_tactile_admittance_yields_to_the_box_and_lowers_the_contact_force():
-    shift_on, force_on, ok_on = _reorient_contact(True)
-    shift_off, force_off, ok_off = _reorient_contact(False)
+    shift_on, force_on, ok_on = _squeeze_contact(True)
+    shift_off, force_off, ok_off = _squeeze_contact(False)
     assert shift_off == 0.0 and shift_on > 0.005  # targets moved by the sensed pressure only when on
     assert force_off > 10.0  # the arms do press on the box
     assert force_on < 0.8 * force_off, (force_on, force_off)
