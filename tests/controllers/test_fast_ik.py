@@ -254,3 +254,13 @@ def test_matches_mink_without_native_lie_kernels(model, monkeypatch):
             mink_ik.solve(q[:7], tg, DT)
             fast.solve(q[:7], tg, DT)
             _assert_same(mink_ik, fast, f"python kernels, case {case} tick {tick}")
+
+
+def test_posture_costs_weight_the_waist_joints_only(model):
+    from lerobot_tact.controllers.whole_body_ik import WAIST_JOINTS, posture_costs
+
+    cost = posture_costs(model, IKParams(posture_cost=0.05, waist_posture_cost=3.0))
+    waist = [model.jnt_dofadr[model.joint(j).id] for j in WAIST_JOINTS]
+    assert np.all(cost[waist] == 3.0)
+    assert np.all(np.delete(cost, waist) == 0.05)
+

@@ -55,7 +55,7 @@ def test_recovers_from_a_10_Ns_push_on_the_pelvis(env, direction):
 
 
 def _squeeze_contact(admittance: bool) -> tuple[float, float, bool]:
-    """Scripted lift of the medium box (the forearms squeeze it): peak admittance shift, peak arm force, success."""
+    """Scripted lift of the medium box (forearms squeeze it): peak admittance shift, peak arm force, success."""
     e = gym.make("lerobot_tact/KaleidoBoxLift-v0", max_episode_steps=150, admittance=admittance)
     base = e.unwrapped
     e.reset(seed=0, options={"box_position": 0.0, "box_width": 0.27})
@@ -121,3 +121,46 @@ def test_wrists_follow_a_figure_eight_at_the_workspace_edge_while_balanced(env):
     shoulder = np.asarray(ctrl.robot_arms["left"].shoulder)
     assert 0.42 < np.linalg.norm(np.array([0.36, 0.32, 0.22]) - shoulder) < 0.55  # near the 0.55 m reach
     assert max(worst.values()) < 0.01, worst
+
+
+
+def _torso_tilt_reaching_both_arms(env, waist_posture_cost: float) -> float:
+    """Largest torso tilt [deg] in the first 4.5 s of a scripted reorientation at p = -0.1 m.
+
+    Both arms reach forward to the box's side faces at chest height, the front of their reach.
+    """
+    import dataclasses
+
+    from lerobot_tact.controllers.whole_body_controller import WholeBodyController
+    from lerobot_tact.controllers.whole_body_ik import IKParams
+    from lerobot_tact.envs.scene import robot_only_model
+    from lerobot_tact.teleop.scripted import ReorientOperator
+
+    env.reset(seed=0, options={"box_position": -0.1})
+    old = env.controller
+    params = dataclasses.replace(old.params, ik=IKParams(waist_posture_cost=waist_posture_cost))
+    calibration = old.retargeter.calibration
+    ctrl = WholeBodyController(env.model, robot_only_model(), params, calibration, skin=env.skin)
+    ctrl.reset(env.data)
+    env.controller = ctrl
+    op = ReorientOperator(env, np.random.default_rng(0))
+    op.reset()
+    worst = 0.0
+    for k in range(45):
+        env.step(op.act(0.1 * k))
+        up = env.data.body("torso").xmat.reshape(3, 3)[2, 2]
+        worst = max(worst, float(np.degrees(np.arccos(np.clip(up, -1.0, 1.0)))))
+    return worst
+
+
+def test_waist_posture_keeps_the_torso_upright_while_both_arms_reach_forward(env):
+    """The arm targets are relative to the pelvis, so the waist is redundant for them. Held only by the
+    posture cost of every joint, the waist lets the torso lean far over through the measured-base loop
+    while both arms reach to the box; the waist posture cost (the authors' controller weights the waist
+    posture 100x) keeps it upright."""
+    from lerobot_tact.controllers.whole_body_ik import IKParams
+
+    held = _torso_tilt_reaching_both_arms(env, IKParams().waist_posture_cost)
+    weak = _torso_tilt_reaching_both_arms(env, IKParams().posture_cost)
+    assert held < 5.0, (held, weak)
+    assert weak > 15.0, (held, weak)
