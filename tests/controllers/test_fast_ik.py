@@ -263,4 +263,3 @@ def test_posture_costs_weight_the_waist_joints_only(model):
     waist = [model.jnt_dofadr[model.joint(j).id] for j in WAIST_JOINTS]
     assert np.all(cost[waist] == 3.0)
     assert np.all(np.delete(cost, waist) == 0.05)
-

@@ -55,7 +55,7 @@ def test_recovers_from_a_10_Ns_push_on_the_pelvis(env, direction):
 
 
 def _squeeze_contact(admittance: bool) -> tuple[float, float, bool]:
-    """Scripted lift of the medium box (forearms squeeze it): peak admittance shift, peak arm force, success."""
+    """Scripted lift of the medium box (forearms squeeze it): peak admittance shift, arm force, success."""
     e = gym.make("lerobot_tact/KaleidoBoxLift-v0", max_episode_steps=150, admittance=admittance)
     base = e.unwrapped
     e.reset(seed=0, options={"box_position": 0.0, "box_width": 0.27})
@@ -121,7 +121,6 @@ def test_wrists_follow_a_figure_eight_at_the_workspace_edge_while_balanced(env):
     shoulder = np.asarray(ctrl.robot_arms["left"].shoulder)
     assert 0.42 < np.linalg.norm(np.array([0.36, 0.32, 0.22]) - shoulder) < 0.55  # near the 0.55 m reach
     assert max(worst.values()) < 0.01, worst
-
 
 
 def _torso_tilt_reaching_both_arms(env, waist_posture_cost: float) -> float:
