@@ -105,8 +105,11 @@ class KaleidoBoxEnv(gym.Env):
 
     Tasks (``task``):
 
-    - ``reorient`` (``KaleidoBoxReorient-v0``): tilt the upright box >= 80 deg onto a side face, resting and
-      still. Fails when the box leaves the table or is lifted clear > 0.5 s, or the robot falls.
+    - ``reorient`` (``KaleidoBoxReorient-v0``): tip the upright box (0.14 x 0.12 x 0.40 m, narrow across the
+      robot) sideways >= 80 deg onto one of its side faces, resting and still. Fails when it comes to rest on
+      a wrong face (``wrong_face``: tipped forward or back), leaves the table or is lifted clear > 0.5 s, or
+      the robot falls. Position-sensitive: an arm placed for a box a few cm off meets the box's near face
+      instead of its side and tips it forward.
     - ``lift`` (``KaleidoBoxLift-v0``): hold the fragile box >= 0.10 m above the table for 3 s. Fails when it
       is dropped or crushed (> 80 N for > 0.3 s), or the robot falls.
     - ``carry`` (``KaleidoBoxCarry-v0``): lift, then keep holding while the env walks the robot 1 m; fails as
@@ -153,7 +156,9 @@ class KaleidoBoxEnv(gym.Env):
     | ``ik_backend`` | ``"fast"`` | ``fast`` (mink's QP from MuJoCo Jacobians, ~3x faster) or ``mink`` |
 
     ## Version history
-    * v0: initial release.
+    * v0: initial release. Before the first tagged release the reorientation box changed from a wide box
+      tipped forward (0.12 x 0.28 x 0.34 m, any face) to the narrow box tipped sideways: the wide one could
+      be tipped by any forearm sweeping past, wherever it stood, so it did not test the policies.
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": round(1 / ENV_DT)}
@@ -349,7 +354,7 @@ class KaleidoBoxEnv(gym.Env):
     def _carry(self, status: TaskStatus) -> TaskStatus:
         """Carry: start the walk once the box is held; succeed when the walk is over and it is still held."""
         held = status.flags.get("box_height", 0.0) > 0.10
-        if not self._walk_started and self.task._held_time >= CARRY_START_HOLD:
+        if not self._walk_started and self.task.held_time >= CARRY_START_HOLD:
             self.controller.walk_to(*CARRY_WALK)
             self._walk_started = True
         walking = self._walk_started and self.controller.is_walking

@@ -178,6 +178,11 @@ class LiftTask:
         self._crush_time = 0.0
         self.max_held_time = 0.0
 
+    @property
+    def held_time(self) -> float:
+        """How long the box has now been held up without a break [s]."""
+        return self._held_time
+
     def evaluate(self, model, data, dt: float) -> TaskStatus:
         """Evaluate after an env step of length ``dt`` [s]."""
         s = box_state(model, data)
