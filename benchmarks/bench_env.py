@@ -25,7 +25,7 @@ from lerobot_tact.teleop.scripted import ReorientOperator
 
 
 def run(backend: str, steps: int, seed: int = 0) -> dict[str, float]:
-    env = gym.make("lerobot_tact/KaleidoBoxReorient-v0", ik_backend=backend, max_episode_steps=10_000)
+    env = gym.make("lerobot_tact/KaleidoBoxReorient-v1", ik_backend=backend, max_episode_steps=10_000)
     base = env.unwrapped
     env.reset(seed=seed, options={"box_position": 0.0})
     op = ReorientOperator(base, np.random.default_rng(seed))

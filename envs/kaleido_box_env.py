@@ -105,14 +105,14 @@ class KaleidoBoxEnv(gym.Env):
 
     Tasks (``task``):
 
-    - ``reorient`` (``KaleidoBoxReorient-v0``): tip the upright box (0.14 x 0.12 x 0.40 m, narrow across the
+    - ``reorient`` (``KaleidoBoxReorient-v1``): tip the upright box (0.14 x 0.12 x 0.40 m, narrow across the
       robot) sideways >= 80 deg onto one of its side faces, resting and still. Fails when it comes to rest on
       a wrong face (``wrong_face``: tipped forward or back), leaves the table or is lifted clear > 0.5 s, or
       the robot falls. Position-sensitive: an arm placed for a box a few cm off meets the box's near face
       instead of its side and tips it forward.
-    - ``lift`` (``KaleidoBoxLift-v0``): hold the fragile box >= 0.10 m above the table for 3 s. Fails when it
+    - ``lift`` (``KaleidoBoxLift-v1``): hold the fragile box >= 0.10 m above the table for 3 s. Fails when it
       is dropped or crushed (> 80 N for > 0.3 s), or the robot falls.
-    - ``carry`` (``KaleidoBoxCarry-v0``): lift, then keep holding while the env walks the robot 1 m; fails as
+    - ``carry`` (``KaleidoBoxCarry-v1``): lift, then keep holding while the env walks the robot 1 m; fails as
       lift.
 
     ## Action space
@@ -156,9 +156,12 @@ class KaleidoBoxEnv(gym.Env):
     | ``ik_backend`` | ``"fast"`` | ``fast`` (mink's QP from MuJoCo Jacobians, ~3x faster) or ``mink`` |
 
     ## Version history
-    * v0: initial release. Before the first tagged release the reorientation box changed from a wide box
-      tipped forward (0.12 x 0.28 x 0.34 m, any face) to the narrow box tipped sideways: the wide one could
-      be tipped by any forearm sweeping past, wherever it stood, so it did not test the policies.
+    * v1: the reorientation box is narrow and tipped sideways (0.14 x 0.12 x 0.40 m; success needs a side
+      face down, ``wrong_face`` fails); the table's near edge is 2 cm closer (0.24 m); the IK holds the waist
+      posture (``IKParams.waist_posture_cost``), which changes the arm motions of every task.
+    * v0: the reorientation box was wide and tipped forward onto any face (0.12 x 0.28 x 0.34 m): any forearm
+      sweeping past tipped it wherever it stood, so it did not test the policies (Replay 95 %). Retired (git
+      history up to commit c8c2e63).
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": round(1 / ENV_DT)}

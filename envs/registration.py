@@ -1,4 +1,4 @@
-"""Gymnasium ids of the box envs (``lerobot_tact/<Task>-v0``); registration is cheap and import-light."""
+"""Gymnasium ids of the box envs (``lerobot_tact/<Task>-v<N>``); registration is cheap and import-light."""
 
 from __future__ import annotations
 
@@ -10,15 +10,15 @@ ENV_ENTRY_POINT = "lerobot_tact.envs.kaleido_box_env:KaleidoBoxEnv"
 NAMESPACE = "lerobot_tact"
 
 GYM_TASKS = {
-    "KaleidoBoxReorient-v0": ("reorient", 300),
-    "KaleidoBoxLift-v0": ("lift", 250),
-    "KaleidoBoxCarry-v0": ("carry", 450),
+    "KaleidoBoxReorient-v1": ("reorient", 300),
+    "KaleidoBoxLift-v1": ("lift", 250),
+    "KaleidoBoxCarry-v1": ("carry", 450),
 }
 """Gym task id -> (env task, default max_episode_steps at 10 Hz)."""
 
 
 def gym_id(task: str) -> str:
-    """Full gym id of a task name (``KaleidoBoxReorient-v0`` -> ``lerobot_tact/KaleidoBoxReorient-v0``)."""
+    """Full gym id of a task name (``KaleidoBoxReorient-v1`` -> ``lerobot_tact/KaleidoBoxReorient-v1``)."""
     name = task.split("/", 1)[-1]
     if name not in GYM_TASKS:
         raise TactError(f"unknown task {task!r}; valid: {', '.join(GYM_TASKS)}")

@@ -26,7 +26,7 @@ def main() -> None:
     ap.add_argument("--out", default=None, help="JSON file for the per-episode outcomes")
     args = ap.parse_args()
     seeds = [int(s) for s in args.seeds.split(",")]
-    env = gym.make("lerobot_tact/KaleidoBoxReorient-v0", max_episode_steps=150)
+    env = gym.make("lerobot_tact/KaleidoBoxReorient-v1", max_episode_steps=150)
     rows = []
     for p in EVAL_POSITIONS:
         for s in seeds:

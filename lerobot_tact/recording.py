@@ -145,7 +145,7 @@ def record(
     """Record scripted demonstrations (see the module docstring).
 
     Args:
-        task: gym task (``KaleidoBoxReorient-v0`` or ``KaleidoBoxLift-v0``).
+        task: gym task (``KaleidoBoxReorient-v1`` or ``KaleidoBoxLift-v1``).
         positions: box positions p [m].
         episodes_per_position: demonstrations to keep per position.
         repo_id: dataset repo id (e.g. ``local/kaleido_box_reorient``).
@@ -177,11 +177,11 @@ def record(
     operators = {"reorient": ReorientOperator, "lift": LiftOperator}
     if kind not in operators:
         raise TactError(
-            f"scripted recording supports KaleidoBoxReorient-v0 and KaleidoBoxLift-v0, got {task!r}"
+            f"scripted recording supports KaleidoBoxReorient-v1 and KaleidoBoxLift-v1, got {task!r}"
         )
     if box_widths is not None:
         if kind != "lift":
-            raise TactError(f"box_widths applies to KaleidoBoxLift-v0 only, got task {task!r}")
+            raise TactError(f"box_widths applies to KaleidoBoxLift-v1 only, got task {task!r}")
         box_widths = [float(w) for w in box_widths]
         if not box_widths:
             raise TactError("box_widths is empty; give at least one width [m] or None")

@@ -28,7 +28,7 @@ from collections.abc import Iterable
 from lerobot_tact.errors import TactError
 from lerobot_tact.training import build_replay, checkpoint_dir, lerobot_train, trained_steps
 
-TASK = "KaleidoBoxReorient-v0"
+TASK = "KaleidoBoxReorient-v1"
 REPO_ID = "local/kaleido_box_reorient"
 
 EVAL_POSITIONS = tuple(round(-0.2 + 0.02 * i, 2) for i in range(21))
@@ -484,6 +484,8 @@ def _map(fn, work: list, jobs: int):
     if jobs == 1:
         yield from map(fn, work)
         return
-    # Consecutive trials share a checkpoint: hand them out in contiguous chunks so workers reload rarely.
+    # One trial per task, so each result reaches the parent (and the JSONL) as soon as it is done: a kill
+    # loses only the trials in flight. Tasks go out in order, and consecutive trials share a checkpoint, so
+    # each worker still loads each policy about once (the worker caches it).
     with mp.get_context("spawn").Pool(jobs, initializer=_init_worker) as pool:
-        yield from pool.imap_unordered(fn, work, chunksize=max(1, min(8, len(work) // (4 * jobs))))
+        yield from pool.imap_unordered(fn, work, chunksize=1)

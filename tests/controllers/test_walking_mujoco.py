@@ -32,7 +32,7 @@ WALKING = {"base_mode": "integrated", "leg_feedforward": True}
 
 @pytest.fixture(scope="module")
 def env():
-    e = gym.make("lerobot_tact/KaleidoBoxReorient-v0", max_episode_steps=100_000)
+    e = gym.make("lerobot_tact/KaleidoBoxReorient-v1", max_episode_steps=100_000)
     yield e.unwrapped
     e.close()
 

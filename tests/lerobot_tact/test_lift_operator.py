@@ -22,7 +22,7 @@ def test_lift_operator_succeeds_at_each_width(width):
     from lerobot_tact.envs.tasks import CRUSH_FORCE
     from lerobot_tact.teleop.scripted import LiftOperator
 
-    env = gym.make("lerobot_tact/KaleidoBoxLift-v0", max_episode_steps=150)
+    env = gym.make("lerobot_tact/KaleidoBoxLift-v1", max_episode_steps=150)
     base = env.unwrapped
     wins = 0
     for seed in SEEDS:
@@ -50,7 +50,7 @@ def test_lift_recording_reads_back(tmp_path):
 
     root = tmp_path / "lift"
     s = record(
-        "KaleidoBoxLift-v0",
+        "KaleidoBoxLift-v1",
         [0.0],
         1,
         "local/test_lift_rec",
@@ -73,4 +73,4 @@ def test_box_widths_are_refused_for_reorient(tmp_path):
     from lerobot_tact.errors import TactError
 
     with pytest.raises(TactError, match="box_widths"):
-        record("KaleidoBoxReorient-v0", [0.0], 1, "local/x", str(tmp_path / "x"), box_widths=[0.27])
+        record("KaleidoBoxReorient-v1", [0.0], 1, "local/x", str(tmp_path / "x"), box_widths=[0.27])

@@ -13,7 +13,7 @@ from lerobot_tact.recording import EPISODES_META, SKIN_LAYOUT_FILE, record
 def recorded(tmp_path_factory):
     root = tmp_path_factory.mktemp("ds") / "demo"
     s = record(
-        "KaleidoBoxReorient-v0",
+        "KaleidoBoxReorient-v1",
         [0.0],
         2,
         "local/test_rec",
@@ -53,7 +53,7 @@ def test_recorded_actions_replay_identically(recorded):
     meta = json.loads((root / "meta" / EPISODES_META).read_text().splitlines()[0])
     frames = [ds[i] for i in range(meta["steps"])]  # episode 0 comes first
     assert len(frames) == meta["steps"] > 0 and all(int(f["episode_index"]) == 0 for f in frames)
-    env = gym.make("lerobot_tact/KaleidoBoxReorient-v0", max_episode_steps=12)
+    env = gym.make("lerobot_tact/KaleidoBoxReorient-v1", max_episode_steps=12)
     obs, _ = env.reset(seed=meta["operator_seed"], options={"box_position": meta["box_position"]})
     for fr in frames:
         np.testing.assert_allclose(obs["tactile"], fr[OBS_TACTILE].numpy(), atol=1e-6)
@@ -63,7 +63,7 @@ def test_recorded_actions_replay_identically(recorded):
 def test_resume_fills_up_without_duplicates(recorded):
     root, _ = recorded
     s = record(
-        "KaleidoBoxReorient-v0",
+        "KaleidoBoxReorient-v1",
         [0.0],
         3,
         "local/test_rec",
