@@ -59,9 +59,10 @@ class IKParams:
         wrist_orientation_cost: wrist orientation tasks (low: defines forearm roll only).
         posture_cost: posture task on all joints.
         waist_posture_cost: posture task on the waist joints (``WAIST_JOINTS``), replacing ``posture_cost``
-            there: the arm targets are relative to the pelvis, so without it the waist is a free redundancy
-            and the IK leans the torso far over to shave millimetres off the elbow/wrist residuals (the
-            authors' mc_rtc controller likewise weights the waist posture 100x).
+            there: the arm targets are relative to the pelvis, so the waist is redundant for them, and held
+            only by ``posture_cost`` it drifts through the measured-base loop into a deep torso lean while
+            both arms reach forward (41 deg seen). The authors' mc_rtc controller likewise weights the waist
+            posture 100x.
         damping: Levenberg-Marquardt damping on all dofs.
         solver: QP solver name for qpsolvers (``daqp`` is the fast one).
     """
