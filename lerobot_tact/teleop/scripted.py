@@ -138,7 +138,7 @@ class ReorientOperator(ScriptedOperator):
 
     The arm on the box's side (the left one for p >= ``PUSHER_SWITCH_P``, else the right one) pushes the
     upper part of the box's outer side face with the skin of its wrist, so the box tips over its inner
-    bottom edge toward the middle; the other arm waits beside the inner side face near the top, keeps a
+    bottom edge toward the other arm; the other arm waits beside the inner side face near the top, keeps a
     little ahead of the tipping face while the box is pushed, then carries the falling box on its wrist
     skin down to a release angle, slides out past the box's top end and lets it settle on its side.
 
@@ -225,7 +225,7 @@ class ReorientOperator(ScriptedOperator):
             self._pushed_at = t
         pusher = "l" if y_world >= self.PUSHER_SWITCH_P else "r"
         toward = -1.0 if pusher == "l" else 1.0  # the box top moves toward `toward` * y
-        pivot_y = centre[1] + toward * half[1]  # the inner bottom edge the box tips over
+        pivot_y = centre[1] + toward * half[1]  # the inner bottom edge (the other arm's side) it tips over
         table_z = centre[2] - half[2]
         x = centre[0] - half[0] + pl.x_in
 
