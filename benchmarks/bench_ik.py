@@ -20,40 +20,15 @@ import mujoco
 import numpy as np
 
 from lerobot_tact.controllers.fast_ik import FastWholeBodyIK
-from lerobot_tact.controllers.whole_body_ik import SIDES, IKTargets, WholeBodyIK
+from lerobot_tact.controllers.whole_body_ik import IKTargets, WholeBodyIK
 from lerobot_tact.envs.scene import robot_only_model
 
 DT = 0.002
 GRIPPERS = {"l": "l_gripper", "r": "r_gripper"}
 
 
-def stand_targets(model: mujoco.MjModel, q: np.ndarray) -> IKTargets:
-    d = mujoco.MjData(model)
-    d.qpos[:] = q
-    mujoco.mj_kinematics(model, d)
-    mujoco.mj_comPos(model, d)
-    pelvis = d.body("pelvis")
-    rp = pelvis.xmat.reshape(3, 3)
-
-    def pose(site: str) -> np.ndarray:
-        t = np.eye(4)
-        t[:3, :3] = d.site(site).xmat.reshape(3, 3)
-        t[:3, 3] = d.site(site).xpos
-        return t
-
-    return IKTargets(
-        com=d.subtree_com[1].copy(),
-        feet={s: pose(f"{s}_sole") for s in SIDES},
-        pelvis_yaw=0.0,
-        elbows={s: rp.T @ (d.site(f"{s}_elbow").xpos - pelvis.xpos) for s in SIDES},
-        wrists={s: rp.T @ (d.site(f"{s}_wrist").xpos - pelvis.xpos) for s in SIDES},
-        wrist_rotations={s: rp.T @ d.site(f"{s}_wrist").xmat.reshape(3, 3) for s in SIDES},
-        grippers={s: 0.5 for s in SIDES},
-    )
-
-
 def target_sequence(model: mujoco.MjModel, q0: np.ndarray, n: int) -> list[IKTargets]:
-    base = stand_targets(model, q0)
+    base = IKTargets.reached_at(model, q0, grippers=(0.5, 0.5))
     out = []
     for k in range(n):
         ph = 2.0 * np.pi * k * DT  # 1 Hz

@@ -108,6 +108,34 @@ class IKTargets:
     wrist_rotations: dict[str, np.ndarray]
     grippers: dict[str, float]
 
+    @classmethod
+    def reached_at(
+        cls, model: mujoco.MjModel, q: np.ndarray, grippers: tuple[float, float] = (0.0, 0.0)
+    ) -> IKTargets:
+        """Targets that configuration ``q`` (nq,) reaches exactly; ``grippers``: the (l, r) openings."""
+        d = mujoco.MjData(model)
+        d.qpos[:] = q
+        mujoco.mj_kinematics(model, d)
+        mujoco.mj_comPos(model, d)
+        pelvis = d.body("pelvis")
+        rp = pelvis.xmat.reshape(3, 3)
+
+        def pose(site: str) -> np.ndarray:
+            t = np.eye(4)
+            t[:3, :3] = d.site(site).xmat.reshape(3, 3)
+            t[:3, 3] = d.site(site).xpos
+            return t
+
+        return cls(
+            com=d.subtree_com[1].copy(),
+            feet={s: pose(f"{s}_sole") for s in SIDES},
+            pelvis_yaw=0.0,
+            elbows={s: rp.T @ (d.site(f"{s}_elbow").xpos - pelvis.xpos) for s in SIDES},
+            wrists={s: rp.T @ (d.site(f"{s}_wrist").xpos - pelvis.xpos) for s in SIDES},
+            wrist_rotations={s: rp.T @ d.site(f"{s}_wrist").xmat.reshape(3, 3) for s in SIDES},
+            grippers={s: float(g) for s, g in zip(SIDES, grippers, strict=True)},
+        )
+
 
 def _se3(t: np.ndarray) -> mink.SE3:
     return mink.SE3.from_rotation_and_translation(mink.SO3.from_matrix(t[:3, :3]), t[:3, 3])

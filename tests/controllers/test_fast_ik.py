@@ -25,32 +25,6 @@ def model():
     return robot_only_model()
 
 
-def _targets_at(model, q, grippers=(0.0, 0.0)) -> IKTargets:
-    """Targets that the configuration q reaches exactly (all relative targets in the pelvis frame)."""
-    d = mujoco.MjData(model)
-    d.qpos[:] = q
-    mujoco.mj_kinematics(model, d)
-    mujoco.mj_comPos(model, d)
-
-    def pose(site):
-        t = np.eye(4)
-        t[:3, :3] = d.site(site).xmat.reshape(3, 3)
-        t[:3, 3] = d.site(site).xpos
-        return t
-
-    pelvis = d.body("pelvis")
-    rp = pelvis.xmat.reshape(3, 3)
-    return IKTargets(
-        com=d.subtree_com[1].copy(),
-        feet={s: pose(f"{s}_sole") for s in SIDES},
-        pelvis_yaw=0.0,
-        elbows={s: rp.T @ (d.site(f"{s}_elbow").xpos - pelvis.xpos) for s in SIDES},
-        wrists={s: rp.T @ (d.site(f"{s}_wrist").xpos - pelvis.xpos) for s in SIDES},
-        wrist_rotations={s: rp.T @ d.site(f"{s}_wrist").xmat.reshape(3, 3) for s in SIDES},
-        grippers=dict(zip(SIDES, grippers, strict=True)),
-    )
-
-
 def _random_rotation(rng, scale):
     w = rng.normal(0.0, scale, 3)
     q = np.empty(4)
@@ -71,7 +45,7 @@ def _random_case(model, rng):
     q[3:7] = quat / np.linalg.norm(quat)
     qt = q.copy()
     qt[7:] = np.clip(q[7:] + rng.normal(0.0, 0.3, model.nq - 7), lo, hi)
-    tg = _targets_at(model, qt, grippers=rng.uniform(-0.2, 1.2, 2))
+    tg = IKTargets.reached_at(model, qt, grippers=rng.uniform(-0.2, 1.2, 2))
     tg.com = tg.com + rng.normal(0.0, 0.03, 3)
     tg.pelvis_yaw = float(rng.normal(0.0, 0.3))
     for s in SIDES:
@@ -132,7 +106,7 @@ def test_matches_mink_on_random_configurations(model, params):
 def test_joint_limits_hold_for_unreachable_targets(model):
     q0 = model.key_qpos[0].copy()
     lo, hi = model.jnt_range[1:, 0], model.jnt_range[1:, 1]
-    tg = _targets_at(model, q0)
+    tg = IKTargets.reached_at(model, q0)
     for s in SIDES:  # far out of reach: the arms saturate at their limits
         tg.wrists[s] = tg.wrists[s] + np.array([1.0, 0.0, 1.5])
         tg.elbows[s] = tg.elbows[s] + np.array([0.0, 0.0, 1.5])
@@ -155,7 +129,7 @@ def test_closed_loop_converges_to_reachable_targets(model):
         qt[legs] = np.clip(q0[legs] + rng.normal(0.0, 0.03, 12), lo[:12], hi[:12])
         qt[arms] = np.clip(q0[arms] + rng.normal(0.0, 0.3, model.nq - 22), lo[15:], hi[15:])
         qt[legs][::6] = q0[legs][::6]  # keep the hip yaws: the pelvis heading target stays 0
-        tg = _targets_at(model, qt)
+        tg = IKTargets.reached_at(model, qt)
         ik = FastWholeBodyIK(model, q0, gripper_joints=GRIPPERS)
         mink_ik = WholeBodyIK(model, q0, gripper_joints=GRIPPERS) if case == 0 else None
         for _ in range(300):
@@ -184,7 +158,7 @@ def test_reset_and_q(model):
 
 def test_bad_inputs(model):
     q0 = model.key_qpos[0].copy()
-    good = _targets_at(model, q0)
+    good = IKTargets.reached_at(model, q0)
     ik = FastWholeBodyIK(model, q0, gripper_joints=GRIPPERS)
     with pytest.raises(TactError, match="call solve"):
         ik.residuals()
@@ -220,7 +194,7 @@ def test_bad_inputs(model):
         ("bad IK targets", bad(wrists={"l": [0.1, 0.2, 0.3], "r": good.wrists["r"]})),
         ("bad IK targets", bad(pelvis_yaw="north")),
     ]
-    nan_tg = _targets_at(model, q0)
+    nan_tg = IKTargets.reached_at(model, q0)
     nan_tg.wrists["l"] = np.full(3, np.nan)
     q_before = ik.q
     for match, tg in cases:

@@ -82,27 +82,10 @@ def test_integrated_ik_needs_no_base_and_moves_its_own():
     with pytest.raises(TactError, match="integrated"):
         fast.solve(q0[:7], None, 0.002)
     # Targets: the stand pose with the CoM 2 cm forward: the integrated base moves (a measured one would not).
-    d = mujoco.MjData(model)
-    d.qpos[:] = q0
-    mujoco.mj_kinematics(model, d)
-    mujoco.mj_comPos(model, d)
     from lerobot_tact.controllers.whole_body_ik import SIDES, IKTargets
 
-    def pose(site):
-        t = np.eye(4)
-        t[:3, :3], t[:3, 3] = d.site(site).xmat.reshape(3, 3), d.site(site).xpos
-        return t
-
-    rp, pp = d.body("pelvis").xmat.reshape(3, 3), d.body("pelvis").xpos
-    tg = IKTargets(
-        com=d.subtree_com[1] + np.array([0.02, 0.0, 0.0]),
-        feet={s: pose(f"{s}_sole") for s in SIDES},
-        pelvis_yaw=0.0,
-        elbows={s: rp.T @ (d.site(f"{s}_elbow").xpos - pp) for s in SIDES},
-        wrists={s: rp.T @ (d.site(f"{s}_wrist").xpos - pp) for s in SIDES},
-        wrist_rotations={s: rp.T @ d.site(f"{s}_wrist").xmat.reshape(3, 3) for s in SIDES},
-        grippers={s: 0.0 for s in SIDES},
-    )
+    tg = IKTargets.reached_at(model, q0)
+    tg.com = tg.com + np.array([0.02, 0.0, 0.0])
     for _ in range(20):
         out = [ik.solve(None, tg, 0.002) for ik in iks]
         np.testing.assert_allclose(out[0], out[1], rtol=1e-7, atol=1e-9)  # the same QP in both backends
