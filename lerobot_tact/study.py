@@ -11,6 +11,10 @@ Stages, each skipping what is already done under ``out``:
    loop (:mod:`lerobot_tact.evaluation`), ``jobs`` processes in parallel; each finished trial is appended and
    flushed by the parent process, so a killed run loses only the trials in flight.
 4. **report**: ``summary.csv``, ``results.md`` and the plots (:mod:`lerobot_tact.study_plots`).
+
+Two studies share the pipeline (``Preset.task``): the appendix's reorientation study (positions x conditions
+A-F) and the lift study of the paper's Table I (one policy per modality set, trained on 9 demonstrations per
+seen box width, evaluated on the three seen widths and an unseen one).
 """
 
 from __future__ import annotations
@@ -25,17 +29,30 @@ import time
 from collections import defaultdict
 from collections.abc import Iterable
 
+from lerobot_tact.envs.scene import LIFT_BOX_WIDTHS
 from lerobot_tact.errors import TactError
 from lerobot_tact.training import build_replay, checkpoint_dir, lerobot_train, trained_steps
 
-TASK = "KaleidoBoxReorient-v1"
-REPO_ID = "local/kaleido_box_reorient"
+STUDY_TASKS: dict[str, tuple[str, str]] = {
+    "reorient": ("KaleidoBoxReorient-v1", "local/kaleido_box_reorient"),
+    "lift": ("KaleidoBoxLift-v1", "local/kaleido_box_lift"),
+}
+"""Study task -> (env task, dataset repo id)."""
 
 EVAL_POSITIONS = tuple(round(-0.2 + 0.02 * i, 2) for i in range(21))
 """The paper's 21 evaluation positions p = -0.2..0.2 step 0.02 [m]."""
 
 TRAIN_POSITIONS = (-0.1, 0.0, 0.1)
 """Positions of the demonstrations [m] (10 each in the paper)."""
+
+LIFT_UNSEEN_WIDTH = 0.35
+"""The lift study's unseen box width [m]: between the paper's medium (0.27) and small (0.44) boxes."""
+
+LIFT_TRAIN_POSITIONS = (-0.04, 0.0, 0.04)
+"""Lift demonstrations' box positions [m]: 9 at each, 3 per seen width (the paper placed the boxes randomly)."""
+
+LIFT_EVAL_POSITIONS = (-0.04, -0.02, 0.0, 0.02, 0.04)
+"""Lift evaluation positions [m]: the training positions and the two between them."""
 
 POLICIES: dict[str, tuple[str, ...] | None] = {
     "tact": ("--policy.type=tact", "--policy.variant=tact"),
@@ -51,12 +68,13 @@ POLICIES: dict[str, tuple[str, ...] | None] = {
 
 @dataclasses.dataclass(frozen=True)
 class Condition:
-    """An evaluation condition: env reset options and the fraction of demonstrations trained on."""
+    """An evaluation condition: env reset options, the fraction of demonstrations trained on, its study task."""
 
     group: str
     label: str
     options: dict = dataclasses.field(default_factory=dict)
     data_fraction: float = 1.0
+    task: str = "reorient"
 
 
 CONDITIONS: dict[str, Condition] = {
@@ -66,10 +84,15 @@ CONDITIONS: dict[str, Condition] = {
     "texture_checker_yellow": Condition("texture", "yellow checker", {"texture": "checker_yellow"}),
     "texture_checker_red": Condition("texture", "red checker", {"texture": "checker_red"}),
     "admittance_off": Condition("admittance", "off", {"admittance": False}),
+    **{
+        f"lift_{name}": Condition("lift size", f"{name} ({width} m)", {"box_width": width}, task="lift")
+        for name, width in (*LIFT_BOX_WIDTHS.items(), ("unseen", LIFT_UNSEEN_WIDTH))
+    },
 }
-"""The paper's conditions (Fig. sim-result C-F).
+"""The paper's conditions: reorientation (Fig. sim-result C-F) and lift box widths (Table I).
 
-``baseline`` is data 100 %, size 0 %, sponge, admittance on.
+``baseline`` is data 100 %, size 0 %, sponge, admittance on. The lift conditions are the paper's small /
+medium / large boxes (seen in training) and an unseen width between medium and small.
 """
 
 
@@ -78,7 +101,7 @@ class Preset:
     """What a study run does: which policies, conditions and positions, and how each policy is trained.
 
     Attributes:
-        name: preset name (``quick``, ``paper``, or a custom one in tests).
+        name: preset name (``quick``, ``paper``, ``lift_quick``, ``lift_paper``, or a custom one in tests).
         policies: keys of :data:`POLICIES`.
         conditions: keys of :data:`CONDITIONS`.
         positions: evaluation box positions [m].
@@ -92,6 +115,8 @@ class Preset:
         pretrained_backbone: ImageNet ResNet18 weights (needs network on first use) or from scratch.
         max_episode_steps: evaluation episode cap [env steps of 0.1 s].
         train_seed: ``lerobot-train`` seed.
+        task: study task, a key of :data:`STUDY_TASKS` (every condition must belong to it).
+        train_widths: lift only: box widths [m] cycled over each position's demonstrations.
     """
 
     name: str
@@ -108,14 +133,24 @@ class Preset:
     pretrained_backbone: bool = False
     max_episode_steps: int = 120
     train_seed: int = 1000
+    task: str = "reorient"
+    train_widths: tuple[float, ...] | None = None
 
     def __post_init__(self):
+        if self.task not in STUDY_TASKS:
+            raise TactError(f"unknown study task {self.task!r}; valid: {', '.join(STUDY_TASKS)}")
         bad = [p for p in self.policies if p not in POLICIES]
         if bad:
             raise TactError(f"unknown policies {bad}; valid: {', '.join(POLICIES)}")
         bad = [c for c in self.conditions if c not in CONDITIONS]
         if bad:
             raise TactError(f"unknown conditions {bad}; valid: {', '.join(CONDITIONS)}")
+        bad = [c for c in self.conditions if CONDITIONS[c].task != self.task]
+        if bad:
+            valid = [c for c, cond in CONDITIONS.items() if cond.task == self.task]
+            raise TactError(f"conditions {bad} are not {self.task} conditions; valid: {', '.join(valid)}")
+        if self.train_widths is not None and self.task != "lift":
+            raise TactError(f"train_widths {self.train_widths} applies to the lift study only")
         if self.steps < 1 or self.batch_size < 1 or self.episodes_per_position < 1:
             raise TactError(
                 f"steps {self.steps}, batch_size {self.batch_size} and episodes_per_position "
@@ -135,9 +170,39 @@ PRESETS: dict[str, Preset] = {
     "paper": Preset(
         name="paper",
         policies=tuple(POLICIES),
-        conditions=tuple(CONDITIONS),
+        conditions=tuple(c for c, cond in CONDITIONS.items() if cond.task == "reorient"),
         steps=50_000,
         batch_size=8,
+        size="paper",
+        lr=1e-5,
+        pretrained_backbone=True,
+        max_episode_steps=150,
+    ),
+    # The paper's Table I in simulation: 27 lift demonstrations (9 per seen width), four policies, the three
+    # seen widths and an unseen one at 5 positions x 2 seeds. About an hour on 2 CPU cores.
+    "lift_quick": Preset(
+        name="lift_quick",
+        task="lift",
+        policies=("tact", "tact_wo_vision", "tact_wo_tactile", "replay"),
+        conditions=("lift_small", "lift_medium", "lift_large", "lift_unseen"),
+        positions=LIFT_EVAL_POSITIONS,
+        seeds=(0, 1),
+        train_positions=LIFT_TRAIN_POSITIONS,
+        episodes_per_position=9,
+        train_widths=tuple(LIFT_BOX_WIDTHS.values()),
+        max_episode_steps=150,
+    ),
+    "lift_paper": Preset(
+        name="lift_paper",
+        task="lift",
+        policies=("tact", "tact_wo_vision", "tact_wo_tactile", "replay"),
+        conditions=("lift_small", "lift_medium", "lift_large", "lift_unseen"),
+        positions=LIFT_EVAL_POSITIONS,
+        seeds=(0, 1, 2, 3),
+        train_positions=LIFT_TRAIN_POSITIONS,
+        episodes_per_position=9,
+        train_widths=tuple(LIFT_BOX_WIDTHS.values()),
+        steps=50_000,
         size="paper",
         lr=1e-5,
         pretrained_backbone=True,
@@ -217,7 +282,8 @@ class Study:
         self.out = pathlib.Path(out)
         self.jobs = jobs
         self.log = log
-        self.data_root = self.out / "data" / REPO_ID.split("/")[-1]
+        self.env_task, self.repo_id = STUDY_TASKS[preset.task]
+        self.data_root = self.out / "data" / self.repo_id.split("/")[-1]
         self.trials_path = self.out / "trials.jsonl"
 
     # -------------------------------------------------------------- record
@@ -225,13 +291,15 @@ class Study:
         """Record (or top up) the demonstrations."""
         from lerobot_tact.recording import record
 
+        widths = self.preset.train_widths
         s = record(
-            TASK,
+            self.env_task,
             list(self.preset.train_positions),
             self.preset.episodes_per_position,
-            REPO_ID,
+            self.repo_id,
             self.data_root,
             seed=0,
+            box_widths=list(widths) if widths else None,
         )
         self.log(f"[record] {s.kept} new demonstrations ({s.rejected} rejected) in {s.seconds:.0f} s")
 
@@ -279,7 +347,7 @@ class Study:
             "--policy.pretrained_backbone_weights="
             + ("ResNet18_Weights.IMAGENET1K_V1" if p.pretrained_backbone else "null"),
             "--policy.push_to_hub=false",
-            f"--dataset.repo_id={REPO_ID}",
+            f"--dataset.repo_id={self.repo_id}",
             f"--dataset.root={self.data_root}",
             f"--dataset.episodes=[{','.join(map(str, episodes))}]",
             f"--batch_size={p.batch_size}",
@@ -299,7 +367,7 @@ class Study:
         )
 
     def _build_replay(self, run: str, episodes: list[int]) -> None:
-        build_replay(self.checkpoint(run), REPO_ID, self.data_root, episodes, seed=self.preset.train_seed)
+        build_replay(self.checkpoint(run), self.repo_id, self.data_root, episodes, seed=self.preset.train_seed)
 
     # -------------------------------------------------------------- eval
     def done_trials(self) -> dict[tuple, dict]:
@@ -325,7 +393,9 @@ class Study:
         for t in todo:
             cond = CONDITIONS[t["condition"]]
             ckpt = self.checkpoint(run_name(t["policy"], cond.data_fraction))
-            work.append((str(ckpt), t, cond.options, self.preset.max_episode_steps, self.preset.name))
+            work.append(
+                (str(ckpt), self.env_task, t, cond.options, self.preset.max_episode_steps, self.preset.name)
+            )
         self.trials_path.parent.mkdir(parents=True, exist_ok=True)
         _drop_torn_tail(self.trials_path)
         t0 = time.perf_counter()
@@ -412,24 +482,25 @@ def markdown(preset: Preset, rows: list[dict], records: list[dict], plots: list[
     policies = list(dict.fromkeys(r["policy"] for r in rows))
     conds = list(dict.fromkeys(r["condition"] for r in rows))
     cell = {(r["policy"], r["condition"]): r for r in rows}
+    widths = f" (box widths {list(preset.train_widths)} m in turn)" if preset.train_widths else ""
     lines = [
-        f"# Study `{preset.name}`",
+        f"# Study `{preset.name}` ({STUDY_TASKS[preset.task][0]})",
         "",
         f"Training: {preset.steps} steps, batch {preset.batch_size}, model size `{preset.size}`, "
         f"lr {preset.lr}, ImageNet backbone {'yes' if preset.pretrained_backbone else 'no (from scratch)'}, "
         f"seed {preset.train_seed}; {preset.episodes_per_position} demos at each of "
-        f"p = {list(preset.train_positions)}. "
+        f"p = {list(preset.train_positions)}{widths}. "
         f"Evaluation: {len(preset.positions)} positions x seeds {list(preset.seeds)}, episodes capped at "
         f"{preset.max_episode_steps} steps.",
         "",
         "Success rate [%] (successes / trials):",
         "",
-        "| policy | " + " | ".join(conds) + " | falls |",
-        "|---|" + "---|" * (len(conds) + 1),
+        "| policy | " + " | ".join(conds) + " | total | falls |",
+        "|---|" + "---|" * (len(conds) + 2),
     ]
     for pol in policies:
         cells = []
-        falls = n = 0
+        falls = n = wins = 0
         for c in conds:
             r = cell.get((pol, c))
             if r is None:
@@ -438,7 +509,9 @@ def markdown(preset: Preset, rows: list[dict], records: list[dict], plots: list[
             cells.append(f"{100 * r['success_rate']:.0f} ({r['successes']}/{r['trials']})")
             falls += r["falls"]
             n += r["trials"]
-        lines.append(f"| {pol} | " + " | ".join(cells) + f" | {falls}/{n} |")
+            wins += r["successes"]
+        total = f"{100 * wins / n:.0f} ({wins}/{n})" if n else "-"
+        lines.append(f"| {pol} | " + " | ".join(cells) + f" | {total} | {falls}/{n} |")
     reasons: dict[str, dict[str, int]] = defaultdict(lambda: defaultdict(int))
     for r in records:
         if not r["success"]:
@@ -461,16 +534,17 @@ def _run_trial(job: tuple) -> dict:
     """Worker: load (once per process) the checkpoint and an env, run one trial."""
     from lerobot_tact.evaluation import load_policy, make_env, run_trial
 
-    ckpt, t, options, max_steps, preset = job
+    ckpt, task, t, options, max_steps, preset = job
     if _WORKER_CACHE.get("ckpt") != ckpt:
         _WORKER_CACHE["ckpt"] = ckpt
         _WORKER_CACHE["policy"] = load_policy(ckpt)
-    if "env" not in _WORKER_CACHE:
-        _WORKER_CACHE["env"] = make_env(TASK, max_episode_steps=max_steps)
+    if _WORKER_CACHE.get("task") != task:
+        _WORKER_CACHE["task"] = task
+        _WORKER_CACHE["env"] = make_env(task, max_episode_steps=max_steps)
     opts = {"box_position": float(t["p"]), "texture": "sponge", "size_scale": 1.0, "admittance": True}
     opts.update(options)
     result = run_trial(_WORKER_CACHE["env"], _WORKER_CACHE["policy"], trial_seed(t), opts)
-    return {**t, "preset": preset, **result}
+    return {**t, "preset": preset, "options": opts, **result}
 
 
 def _init_worker() -> None:

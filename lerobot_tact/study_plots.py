@@ -43,6 +43,15 @@ GROUPS: dict[str, tuple[str, tuple[tuple[str, str], ...]]] = {
         ),
     ),
     "F_admittance": ("(F) admittance", (("baseline", "on"), ("admittance_off", "off"))),
+    "T1_lift": (
+        "Table I: lift, box width",
+        (
+            ("lift_small", "small 0.44 m"),
+            ("lift_medium", "medium 0.27 m"),
+            ("lift_large", "large 0.21 m"),
+            ("lift_unseen", "unseen 0.35 m"),
+        ),
+    ),
 }
 
 

@@ -60,7 +60,7 @@ def test_tiny_preset_writes_every_output_with_its_schema(tiny_study):
     ]
     assert all(int(r["trials"]) == 2 for r in rows)
     md = (out / "results.md").read_text()
-    assert "| policy | baseline | texture_checker_red | falls |" in md and "2 steps" in md
+    assert "| policy | baseline | texture_checker_red | total | falls |" in md and "2 steps" in md
     for png in ("A_baseline", "E_texture", "per_position"):
         assert (out / "plots" / f"{png}.png").stat().st_size > 1000
     assert json.loads((out / "preset.json").read_text())["steps"] == 2
@@ -120,11 +120,50 @@ def test_data_subsets_are_the_first_demos_of_each_position():
     assert episode_subset(eps, 0.01, (0.0,)) == [10]  # never empty
 
 
+TINY_LIFT = Preset(
+    name="tiny_lift",
+    task="lift",
+    policies=("replay",),
+    conditions=("lift_large", "lift_unseen"),
+    positions=(0.0,),
+    train_positions=(0.0,),
+    episodes_per_position=2,
+    train_widths=(0.21, 0.27),
+    steps=2,
+    max_episode_steps=3,
+)
+
+
+def test_tiny_lift_study_records_each_width_and_evaluates_the_unseen_one(tmp_path):
+    """The Table I path: demonstrations at the preset's widths in turn, trials at each condition's width."""
+    from lerobot_tact.recording import read_episode_meta
+
+    Study(TINY_LIFT, tmp_path, log=lambda m: None).run()
+    meta = read_episode_meta(tmp_path / "data" / "kaleido_box_lift")
+    assert [m["box_width"] for m in meta] == pytest.approx([0.21, 0.27])
+    recs = {r["condition"]: r for r in _records(tmp_path)}
+    assert set(recs) == {"lift_large", "lift_unseen"}
+    assert recs["lift_large"]["options"]["box_width"] == pytest.approx(0.21)
+    assert recs["lift_unseen"]["options"]["box_width"] == pytest.approx(0.35)
+    md = (tmp_path / "results.md").read_text()
+    assert "KaleidoBoxLift-v1" in md and "| policy | lift_large | lift_unseen | total | falls |" in md
+    assert "box widths [0.21, 0.27] m" in md
+    assert (tmp_path / "plots" / "T1_lift.png").stat().st_size > 1000
+
+
 def test_preset_and_study_errors(tmp_path):
     with pytest.raises(TactError, match="unknown policies"):
         Preset(name="x", policies=("act",), conditions=("baseline",))
     with pytest.raises(TactError, match="unknown conditions"):
         Preset(name="x", policies=("tact",), conditions=("night",))
+    with pytest.raises(TactError, match="unknown study task"):
+        Preset(name="x", task="juggle", policies=("tact",), conditions=("baseline",))
+    with pytest.raises(TactError, match="not reorient conditions; valid: baseline"):
+        Preset(name="x", policies=("tact",), conditions=("lift_small",))
+    with pytest.raises(TactError, match="not lift conditions; valid: lift_small"):
+        Preset(name="x", task="lift", policies=("tact",), conditions=("baseline",))
+    with pytest.raises(TactError, match="lift study only"):
+        Preset(name="x", policies=("tact",), conditions=("baseline",), train_widths=(0.27,))
     with pytest.raises(TactError, match="jobs"):
         Study(TINY, tmp_path, jobs=0)
     with pytest.raises(TactError, match="unknown stages"):
