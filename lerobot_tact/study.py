@@ -49,7 +49,7 @@ LIFT_UNSEEN_WIDTH = 0.35
 """The lift study's unseen box width [m]: between the paper's medium (0.27) and small (0.44) boxes."""
 
 LIFT_TRAIN_POSITIONS = (-0.04, 0.0, 0.04)
-"""Lift demonstrations' box positions [m]: 9 at each, 3 per seen width (the paper placed the boxes randomly)."""
+"""Lift demonstrations' box positions [m]: 9 at each, 3 per seen width (the paper placed boxes at random)."""
 
 LIFT_EVAL_POSITIONS = (-0.04, -0.02, 0.0, 0.02, 0.04)
 """Lift evaluation positions [m]: the training positions and the two between them."""
@@ -68,7 +68,7 @@ POLICIES: dict[str, tuple[str, ...] | None] = {
 
 @dataclasses.dataclass(frozen=True)
 class Condition:
-    """An evaluation condition: env reset options, the fraction of demonstrations trained on, its study task."""
+    """An evaluation condition: env reset options, the fraction of demos trained on, its study task."""
 
     group: str
     label: str
@@ -367,7 +367,8 @@ class Study:
         )
 
     def _build_replay(self, run: str, episodes: list[int]) -> None:
-        build_replay(self.checkpoint(run), self.repo_id, self.data_root, episodes, seed=self.preset.train_seed)
+        seed = self.preset.train_seed
+        build_replay(self.checkpoint(run), self.repo_id, self.data_root, episodes, seed=seed)
 
     # -------------------------------------------------------------- eval
     def done_trials(self) -> dict[tuple, dict]:
