@@ -35,7 +35,7 @@ class KaleidoBoxEnvConfig(EnvConfig):
     """The Kaleido stand-in humanoid with an e-skin and box tasks (TACT paper)."""
 
     task: str | None = (
-        "KaleidoBoxReorient-v1"  # gym task: KaleidoBoxReorient-v1, KaleidoBoxLift-v1, KaleidoBoxCarry-v1
+        "KaleidoBoxReorient-v1"  # gym task: KaleidoBoxReorient-v1, KaleidoBoxLift-v2, KaleidoBoxCarry-v2
     )
     fps: int = 10  # policy rate [Hz] (one env step = 0.1 s of 500 Hz control)
     episode_length: int = 300  # max env steps per episode

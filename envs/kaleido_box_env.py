@@ -64,6 +64,9 @@ CARRY_WALK = (-1.0, 0.0, 0.0)
 CARRY_START_HOLD = 1.5
 """Carry: the walk starts once the box has been held up this long [s]."""
 
+WALKING_MODE = {"base_mode": "integrated", "leg_feedforward": True}
+"""``WholeBodyControllerParams`` of the controller's walking mode (``walking_mode=True``; see there)."""
+
 ACTION_LOW = np.array(
     [-0.6, -1.0, -1.0] * 2 + [-1.0] * 6 + [-0.6, -1.0, -1.0] * 2 + [-1.0] * 6 + [0.0, 0.0], dtype=np.float32
 )
@@ -110,10 +113,11 @@ class KaleidoBoxEnv(gym.Env):
       a wrong face (``wrong_face``: tipped forward or back), leaves the table or is lifted clear > 0.5 s, or
       the robot falls. Position-sensitive: an arm placed for a box a few cm off meets the box's near face
       instead of its side and tips it forward.
-    - ``lift`` (``KaleidoBoxLift-v1``): hold the fragile box >= 0.10 m above the table for 3 s. Fails when it
+    - ``lift`` (``KaleidoBoxLift-v2``): hold the fragile box >= 0.10 m above the table for 3 s. Fails when it
       is dropped or crushed (> 80 N for > 0.3 s), or the robot falls.
-    - ``carry`` (``KaleidoBoxCarry-v1``): lift, then keep holding while the env walks the robot 1 m; fails as
-      lift.
+    - ``carry`` (``KaleidoBoxCarry-v2``): lift, then keep holding while the env walks the robot 1 m back
+      (``CARRY_WALK``, once the box has been held up for ``CARRY_START_HOLD``); succeeds when the walk is over
+      and the box is still held; fails as lift. The controller runs in its walking mode (``walking_mode``).
 
     ## Action space
     ``Box(26,)`` float32 (``lerobot_tact.features``): l_elbow xyz, l_wrist xyz, l_wrist rot6d, r_elbow xyz,
@@ -154,8 +158,14 @@ class KaleidoBoxEnv(gym.Env):
     | ``calibration`` | HRC defaults | operator calibration: a ``Calibration`` or a JSON path (reset option) |
     | ``render_size`` | (240, 320) | ``render()`` frame size |
     | ``ik_backend`` | ``"fast"`` | ``fast`` (mink's QP from MuJoCo Jacobians, ~3x faster) or ``mink`` |
+    | ``walking_mode`` | None: on for ``carry`` | walking mode (``WALKING_MODE``): IK with its own |
+    | | | floating base, leg torque feedforward; off: IK re-seeded with the measured pelvis |
 
     ## Version history
+    * v2 (``lift`` and ``carry``; ``reorient`` stays v1): the lift box's contacts have torsional friction
+      (``scene.LIFT_BOX_CONDIM``: a squeezed box no longer pivots freely about point contacts); ``carry``
+      runs the controller in its walking mode (in v1 the default, measured-base, mode fell within two steps
+      of the walk, so no carry episode could succeed).
     * v1: the reorientation box is narrow and tipped sideways (0.14 x 0.12 x 0.40 m; success needs a side
       face down, ``wrong_face`` fails); the table's near edge is 2 cm closer (0.24 m); the IK holds the waist
       posture (``IKParams.waist_posture_cost``), which changes the arm motions of every task.
@@ -180,17 +190,21 @@ class KaleidoBoxEnv(gym.Env):
         calibration=None,
         render_size: tuple[int, int] = (240, 320),
         ik_backend: str = "fast",
+        walking_mode: bool | None = None,
     ):
         if ik_backend not in IK_BACKENDS:
             raise TactError(f"unknown ik_backend {ik_backend!r}; valid: {', '.join(IK_BACKENDS)}")
         if task not in TASK_NAMES:
             raise TactError(f"unknown task {task!r}; valid: {', '.join(TASK_NAMES)}")
+        if walking_mode not in (None, True, False):
+            raise TactError(f"walking_mode must be None, True or False, got {walking_mode!r}")
         if tactile_mode not in TACTILE_MODES:
             raise TactError(f"unknown tactile_mode {tactile_mode!r}; valid: {', '.join(TACTILE_MODES)}")
         if render_mode not in (None, "rgb_array"):
             raise TactError(f"unknown render_mode {render_mode!r}; valid: 'rgb_array' or None")
         self.task_name = task
         self.ik_backend = ik_backend
+        self.walking_mode = task == "carry" if walking_mode is None else bool(walking_mode)
         self.render_mode = render_mode
         self.tactile_mode = tactile_mode
         self.image_size = tuple(int(v) for v in image_size)
@@ -277,7 +291,9 @@ class KaleidoBoxEnv(gym.Env):
         if scene != self._scene or self.model is None:
             self._load_scene(scene)
         params = WholeBodyControllerParams(
-            admittance=AdmittanceParams(enabled=bool(opts["admittance"])), ik_backend=self.ik_backend
+            admittance=AdmittanceParams(enabled=bool(opts["admittance"])),
+            ik_backend=self.ik_backend,
+            **(WALKING_MODE if self.walking_mode else {}),
         )
         self.controller = WholeBodyController(
             self.model, robot_only_model(), params, opts["calibration"], skin=self.skin

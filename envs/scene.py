@@ -49,6 +49,16 @@ LIFT_BOX_DEPTH_HEIGHT = (0.22, 0.20)
 LIFT_BOX_MASS = 0.4
 """Lift box mass [kg]: thin paper walls."""
 
+LIFT_BOX_CONDIM = 4
+"""Lift box contact dimensionality: 4 adds torsional friction about the normal (coefficient 0.02 m).
+
+A forearm pressed into a sponge face touches it along a line of ~10 cm, not at a point, and that patch resists
+twisting about the face normal (a uniform line of length L: mu L / 4 ~ 0.02 m). With point contacts only
+(condim 3) nothing resisted it: the squeezed box pivoted 30-46 deg about the forearm contacts as it was
+lifted, until its centre hung below them, and then slipped out (the scripted lift failed 7 of 16 times at
+p = 0); with 4, 10-16 deg.
+"""
+
 SIZE_SCALE_RANGE = (0.92, 1.08)
 """Allowed box size scales (the paper's -8 % .. +8 %)."""
 
@@ -237,6 +247,8 @@ def _add_world(spec: mujoco.MjSpec, opts: SceneOptions) -> None:
         solimp=list(SPONGE_SOLIMP),
     )
     g.contype, g.conaffinity, g.group = 1, 3, names.WORLD_GEOM_GROUP
+    if opts.box == "lift":
+        g.condim = LIFT_BOX_CONDIM
 
     cam = spec.worldbody.add_camera(name=names.VIEWER_CAMERA, pos=[2.3, -1.6, 1.8])
     cam.mode = mujoco.mjtCamLight.mjCAMLIGHT_TARGETBODY

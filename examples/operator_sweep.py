@@ -1,9 +1,11 @@
-"""Success rate of the scripted reorientation operator at the paper's 21 evaluation positions.
+"""Success rate of a scripted operator over box positions (and, for lift and carry, box widths).
 
-    python examples/operator_sweep.py                    # p = -0.2..0.2 step 0.02, seeds 0 and 1
+    python examples/operator_sweep.py                    # reorient: p = -0.2..0.2 step 0.02, seeds 0 and 1
     python examples/operator_sweep.py --seeds 0,1,2 --out outputs/operator_sweep.json
+    python examples/operator_sweep.py --task lift        # p = -0.04..0.04 step 0.02 x the paper's 3 widths
+    python examples/operator_sweep.py --task carry --seeds 0
 
-Prints one line per position and the totals at the training positions (-0.1, 0, 0.1) and over all 21; with
+Prints one line per position (and width) and the totals at the study's training positions and over all; with
 ``--out`` also writes every episode's outcome as JSON.
 """
 
@@ -16,41 +18,57 @@ import gymnasium as gym
 import numpy as np
 
 import lerobot_tact  # noqa: F401  (gym ids)
-from lerobot_tact.study import EVAL_POSITIONS, TRAIN_POSITIONS
-from lerobot_tact.teleop.scripted import ReorientOperator, run_episode
+from lerobot_tact.envs.scene import LIFT_BOX_WIDTHS
+from lerobot_tact.study import EVAL_POSITIONS, LIFT_EVAL_POSITIONS, LIFT_TRAIN_POSITIONS, TRAIN_POSITIONS
+from lerobot_tact.teleop.scripted import LiftOperator, ReorientOperator, run_episode
+
+TASKS = {
+    # task: (gym id, operator, positions, training positions, widths, episode cap [steps])
+    "reorient": ("KaleidoBoxReorient-v1", ReorientOperator, EVAL_POSITIONS, TRAIN_POSITIONS, (None,), 150),
+    "lift": ("KaleidoBoxLift-v2", LiftOperator, LIFT_EVAL_POSITIONS, LIFT_TRAIN_POSITIONS, None, 150),
+    "carry": ("KaleidoBoxCarry-v2", LiftOperator, LIFT_EVAL_POSITIONS, LIFT_TRAIN_POSITIONS, None, 300),
+}
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--task", default="reorient", choices=sorted(TASKS))
     ap.add_argument("--seeds", default="0,1", help="operator seeds per position")
     ap.add_argument("--out", default=None, help="JSON file for the per-episode outcomes")
     args = ap.parse_args()
+    gym_id, operator_cls, positions, train_positions, widths, steps = TASKS[args.task]
+    widths = widths or tuple(sorted(LIFT_BOX_WIDTHS.values()))
     seeds = [int(s) for s in args.seeds.split(",")]
-    env = gym.make("lerobot_tact/KaleidoBoxReorient-v1", max_episode_steps=150)
+    env = gym.make(f"lerobot_tact/{gym_id}", max_episode_steps=steps)
     rows = []
-    for p in EVAL_POSITIONS:
-        for s in seeds:
-            op = ReorientOperator(env.unwrapped, np.random.default_rng(10_000 + s))
-            frames, info = run_episode(env, op, seed=10_000 + s, options={"box_position": p})
-            rows.append(
-                {
-                    "p": p,
-                    "seed": s,
-                    "success": bool(info["is_success"]),
-                    "steps": len(frames),
-                    "failure_reason": info.get("failure_reason", ""),
-                }
+    for w in widths:
+        for p in positions:
+            options = {"box_position": p} | ({"box_width": w} if w else {})
+            for s in seeds:
+                op = operator_cls(env.unwrapped, np.random.default_rng(10_000 + s))
+                frames, info = run_episode(env, op, seed=10_000 + s, options=options, max_steps=steps)
+                rows.append(
+                    {
+                        "p": p,
+                        "width": w,
+                        "seed": s,
+                        "success": bool(info["is_success"]),
+                        "steps": len(frames),
+                        "failure_reason": info.get("failure_reason", ""),
+                    }
+                )
+            mine = [r for r in rows if r["p"] == p and r["width"] == w]
+            reasons = sorted({r["failure_reason"] or "timeout" for r in mine if not r["success"]})
+            label = f"p = {p:+.2f} m" + (f", width {w:.2f} m" if w else "")
+            print(
+                f"{label}: {sum(r['success'] for r in mine)}/{len(mine)}"
+                + (f"  ({', '.join(reasons)})" if reasons else ""),
+                flush=True,
             )
-        ok = [r["success"] for r in rows if r["p"] == p]
-        reasons = sorted({r["failure_reason"] or "timeout" for r in rows if r["p"] == p and not r["success"]})
-        print(
-            f"p = {p:+.2f} m: {sum(ok)}/{len(ok)}" + (f"  ({', '.join(reasons)})" if reasons else ""),
-            flush=True,
-        )
-    train = [r["success"] for r in rows if any(np.isclose(r["p"], q) for q in TRAIN_POSITIONS)]
+    train = [r["success"] for r in rows if any(np.isclose(r["p"], q) for q in train_positions)]
     print(
         f"training positions: {sum(train)}/{len(train)};"
-        f" all 21 positions: {sum(r['success'] for r in rows)}/{len(rows)}"
+        f" all {len(positions)} positions: {sum(r['success'] for r in rows)}/{len(rows)}"
     )
     if args.out:
         with open(args.out, "w") as f:

@@ -145,7 +145,7 @@ def record(
     """Record scripted demonstrations (see the module docstring).
 
     Args:
-        task: gym task (``KaleidoBoxReorient-v1`` or ``KaleidoBoxLift-v1``).
+        task: gym task (``KaleidoBoxReorient-v1``, ``KaleidoBoxLift-v2`` or ``KaleidoBoxCarry-v2``).
         positions: box positions p [m].
         episodes_per_position: demonstrations to keep per position.
         repo_id: dataset repo id (e.g. ``local/kaleido_box_reorient``).
@@ -158,8 +158,9 @@ def record(
         env_kwargs: extra env constructor arguments.
         progress: show a tqdm bar.
         max_attempts_factor: give up on a position after this many attempts per requested episode.
-        box_widths: lift only: box widths [m] (reset option ``box_width``), cycled over the kept episodes of
-            each position (episode slot j uses ``box_widths[j % len(box_widths)]``); None: the env samples.
+        box_widths: lift and carry only: box widths [m] (reset option ``box_width``), cycled over the kept
+            episodes of each position (episode slot j uses ``box_widths[j % len(box_widths)]``); None: the env
+            samples.
 
     Returns:
         The run summary.
@@ -174,14 +175,15 @@ def record(
 
     name = task.split("/", 1)[-1]
     kind = GYM_TASKS.get(name, (None,))[0]
-    operators = {"reorient": ReorientOperator, "lift": LiftOperator}
+    operators = {"reorient": ReorientOperator, "lift": LiftOperator, "carry": LiftOperator}
     if kind not in operators:
         raise TactError(
-            f"scripted recording supports KaleidoBoxReorient-v1 and KaleidoBoxLift-v1, got {task!r}"
+            f"scripted recording supports "
+            f"{', '.join(n for n, (k, _) in GYM_TASKS.items() if k in operators)}, got {task!r}"
         )
     if box_widths is not None:
-        if kind != "lift":
-            raise TactError(f"box_widths applies to KaleidoBoxLift-v1 only, got task {task!r}")
+        if kind not in ("lift", "carry"):
+            raise TactError(f"box_widths applies to the lift and carry tasks only, got task {task!r}")
         box_widths = [float(w) for w in box_widths]
         if not box_widths:
             raise TactError("box_widths is empty; give at least one width [m] or None")

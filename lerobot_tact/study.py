@@ -35,7 +35,7 @@ from lerobot_tact.training import build_replay, checkpoint_dir, lerobot_train, t
 
 STUDY_TASKS: dict[str, tuple[str, str]] = {
     "reorient": ("KaleidoBoxReorient-v1", "local/kaleido_box_reorient"),
-    "lift": ("KaleidoBoxLift-v1", "local/kaleido_box_lift"),
+    "lift": ("KaleidoBoxLift-v2", "local/kaleido_box_lift"),
 }
 """Study task -> (env task, dataset repo id)."""
 

@@ -30,7 +30,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
         "--box-widths",
         type=_floats,
         default=None,
-        help="lift only: box widths [m] cycled over the episodes, e.g. 0.21,0.27,0.44 (default: env samples)",
+        help="lift/carry only: box widths [m] cycled over the episodes, e.g. 0.21,0.27,0.44 (else random)",
     )
     p.add_argument("--no-video", action="store_true", help="store the head camera as images, not video")
     p.add_argument("--push-to-hub", action="store_true", help="push with LeRobot's push_to_hub when done")

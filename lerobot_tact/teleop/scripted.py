@@ -315,10 +315,12 @@ class LiftOperator(ScriptedOperator):
     sloping down across the upper part of the faces), close (forearms and wrists moved in against the two side
     faces and pressed ``press_depth`` into the sponge: the skin-covered parts carry the squeeze, the tactile
     admittance keeps it gentle), squeeze (a short settle of the grip), lift (the arms raised straight up as
-    they are at the grip), hold (kept there until the episode ends). The hands have no skin: each is turned
-    edge-on to the face and yawed slightly in, so it only stops the held box from pivoting forward about the
-    forearm contacts. The plan uses the box pose first seen (world-fixed, re-expressed in the swaying pelvis
-    frame) and its size (``env.model`` geom size of the box), so it works for every lift box width.
+    they are at the grip), hold (kept there until the episode ends; in ``carry`` fixed to the body once the
+    env starts the walk, as a person carrying a box holds it against themselves). The hands have no skin:
+    each is turned edge-on to the face and yawed slightly in, so it only stops the held box from pivoting
+    forward about the forearm contacts. The plan uses the box pose first seen (world-fixed, re-expressed in
+    the swaying pelvis frame) and its size (``env.model`` geom size of the box), so it works for every lift
+    box width.
 
     Args:
         env: the (unwrapped) ``KaleidoBoxEnv`` whose controller's retargeter and robot arm models are used.
@@ -417,9 +419,14 @@ class LiftOperator(ScriptedOperator):
                     self._grip[s] = {k: self._site_world(f"{s}_{k}") for k in ("elbow", "wrist")}
                 v = _smooth((t - pl.t_squeeze) / (pl.t_lift - pl.t_squeeze))
                 y = centre[1] + y_press
-                w = self._to_pelvis(self._grip[s]["wrist"]) + v * lift
-                e = self._to_pelvis(self._grip[s]["elbow"]) + v * lift
-                w[1], e[1] = y, y
+                if "held" in self._grip[s]:  # carry: the walk has started, hold the box against the body
+                    e, w = (p.copy() for p in self._grip[s]["held"])
+                else:
+                    w = self._to_pelvis(self._grip[s]["wrist"]) + v * lift
+                    e = self._to_pelvis(self._grip[s]["elbow"]) + v * lift
+                    w[1], e[1] = y, y
+                    if self.env.task_name == "carry" and self.env.controller.is_walking:
+                        self._grip[s]["held"] = (e.copy(), w.copy())
             # The hand continues the forearm, edge-on to the face (finger side away) and yawed slightly in:
             # it has no skin and stays clear of the face unless the held box starts to pivot forward about
             # the forearm contacts, which it then stops.

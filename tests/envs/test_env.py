@@ -17,12 +17,28 @@ def env():
     e.close()
 
 
-def test_check_env_passes():
+@pytest.mark.parametrize("task", ["reorient", "lift", "carry"])
+def test_check_env_passes(task):
     from gymnasium.utils.env_checker import check_env
 
-    e = KaleidoBoxEnv()
+    e = KaleidoBoxEnv(task=task)
     check_env(e, skip_render_check=True)
     e.close()
+
+
+def test_walking_mode_is_on_for_carry_only_unless_asked():
+    """Carry walks, so its controller runs in the walking mode; the other tasks keep the measured base."""
+    modes = {}
+    for task, kw in (("reorient", {}), ("lift", {}), ("carry", {}), ("lift", {"walking_mode": True})):
+        e = KaleidoBoxEnv(task=task, **kw)
+        e.reset(seed=0)
+        p = e.controller.params
+        modes[(task, bool(kw))] = (p.base_mode, p.leg_feedforward)
+        e.close()
+    assert modes[("reorient", False)] == modes[("lift", False)] == ("measured", False)
+    assert modes[("carry", False)] == modes[("lift", True)] == ("integrated", True)
+    with pytest.raises(TactError, match="walking_mode must be None, True or False, got 'yes'"):
+        KaleidoBoxEnv(task="carry", walking_mode="yes")
 
 
 def test_spaces_contain_observations_and_rewards_sum(env):

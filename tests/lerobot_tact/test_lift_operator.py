@@ -1,4 +1,4 @@
-"""The scripted lift operator: seeded lift episodes per box width, and a lift recording round trip."""
+"""The scripted lift operator: seeded lift and carry episodes per box width, a lift recording round trip."""
 
 import json
 
@@ -22,7 +22,7 @@ def test_lift_operator_succeeds_at_each_width(width):
     from lerobot_tact.envs.tasks import CRUSH_FORCE
     from lerobot_tact.teleop.scripted import LiftOperator
 
-    env = gym.make("lerobot_tact/KaleidoBoxLift-v1", max_episode_steps=150)
+    env = gym.make("lerobot_tact/KaleidoBoxLift-v2", max_episode_steps=150)
     base = env.unwrapped
     wins = 0
     for seed in SEEDS:
@@ -44,13 +44,14 @@ def test_lift_operator_succeeds_at_each_width(width):
     assert wins >= 2, f"width {width}: {wins}/3 seeded lift episodes succeeded"
 
 
-def test_lift_recording_reads_back(tmp_path):
-    """One short lift episode recorded with keep_failures (width a recording parameter) reads back."""
+@pytest.mark.parametrize("task", ["KaleidoBoxLift-v2", "KaleidoBoxCarry-v2"])
+def test_lift_recording_reads_back(tmp_path, task):
+    """One short lift (or carry) episode recorded with keep_failures (width a parameter) reads back."""
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
     root = tmp_path / "lift"
     s = record(
-        "KaleidoBoxLift-v1",
+        task,
         [0.0],
         1,
         "local/test_lift_rec",
@@ -74,3 +75,35 @@ def test_box_widths_are_refused_for_reorient(tmp_path):
 
     with pytest.raises(TactError, match="box_widths"):
         record("KaleidoBoxReorient-v1", [0.0], 1, "local/x", str(tmp_path / "x"), box_widths=[0.27])
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("width", sorted(LIFT_BOX_WIDTHS.values()))
+def test_carry_operator_holds_the_box_while_the_env_walks_1m(width):
+    """Carry: the operator lifts, the env walks the robot 1 m back (walking mode), the box is still held."""
+    import gymnasium as gym
+
+    import lerobot_tact  # noqa: F401  (gym ids)
+    from lerobot_tact.envs.kaleido_box_env import CARRY_WALK
+    from lerobot_tact.teleop.scripted import LiftOperator
+
+    env = gym.make("lerobot_tact/KaleidoBoxCarry-v2", max_episode_steps=300)
+    base = env.unwrapped
+    for seed, p in ((0, -0.04), (2, 0.04)):
+        op = LiftOperator(base, np.random.default_rng(seed))
+        env.reset(seed=seed, options={"box_width": width, "box_position": p})
+        op.reset()
+        pelvis0 = base.data.body("pelvis").xpos.copy()
+        walked = False
+        for k in range(300):
+            _, _, term, trunc, info = env.step(op.act(k * 0.1))
+            walked |= info["walking"]
+            if term or trunc:
+                break
+        assert walked and info["is_success"], (
+            f"width {width} seed {seed}: {info['failure_reason'] or 'timeout'}"
+        )
+        assert info["box_height"] > 0.10 and not info["fall"]
+        moved = base.data.body("pelvis").xpos - pelvis0
+        assert abs(moved[0] - CARRY_WALK[0]) < 0.05 and abs(moved[1]) < 0.05, moved
+    env.close()

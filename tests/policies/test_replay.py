@@ -116,16 +116,18 @@ def test_errors():
 
 @pytest.mark.timeout(300)
 @pytest.mark.parametrize(
-    "batch_size",
+    ("task", "batch_size"),
     [
-        1,
+        ("KaleidoBoxReorient-v1", 1),
+        ("KaleidoBoxLift-v2", 1),
+        ("KaleidoBoxCarry-v2", 1),
         # Passes on its own (27 s); inside the full suite both forkserver workers spun at 95 % CPU for minutes
         # (not understood yet), so the async batch runs with the slow tests.
-        pytest.param(2, marks=pytest.mark.slow),
+        pytest.param("KaleidoBoxReorient-v1", 2, marks=pytest.mark.slow),
     ],
 )
-def test_lerobot_eval_runs_replay_in_kaleido_box(tmp_path, batch_size):
-    """lerobot-eval --env.type=kaleido_box (1 env, or a batch of 2 async envs): episodes, rewards, videos."""
+def test_lerobot_eval_runs_replay_in_kaleido_box(tmp_path, task, batch_size):
+    """lerobot-eval --env.type=kaleido_box, each task (1 env, or 2 async envs): episodes, rewards, videos."""
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
     from lerobot_tact.envs.kaleido_box_env import KaleidoBoxEnv
@@ -151,6 +153,7 @@ def test_lerobot_eval_runs_replay_in_kaleido_box(tmp_path, batch_size):
         f"--policy.path={ckpt}",
         "--policy.device=cpu",
         "--env.type=kaleido_box",
+        f"--env.task={task}",
         "--env.episode_length=3",
         "--eval.n_episodes=2",
         f"--eval.batch_size={batch_size}",
@@ -161,5 +164,5 @@ def test_lerobot_eval_runs_replay_in_kaleido_box(tmp_path, batch_size):
     info = json.loads((out / "eval_info.json").read_text())["overall"]
     assert info["n_episodes"] == 2
     assert len(info["video_paths"]) == 2 and all(os.path.getsize(v) > 1000 for v in info["video_paths"])
-    # Holding the rest pose for 0.3 s tilts nothing: no success, and the robot stands (no fall penalty).
+    # Holding the rest pose for 0.3 s moves no box: no success, no fall or drop penalty, no height reward.
     assert info["pc_success"] == 0.0 and info["avg_sum_reward"] == 0.0
