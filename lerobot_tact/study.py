@@ -19,6 +19,7 @@ seen box width, evaluated on the three seen widths and an unseen one).
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import dataclasses
 import json
@@ -51,8 +52,12 @@ LIFT_UNSEEN_WIDTH = 0.35
 LIFT_TRAIN_POSITIONS = (-0.04, 0.0, 0.04)
 """Lift demonstrations' box positions [m]: 9 at each, 3 per seen width (the paper placed boxes at random)."""
 
-LIFT_EVAL_POSITIONS = (-0.04, -0.02, 0.0, 0.02, 0.04)
-"""Lift evaluation positions [m]: the training positions and the two between them."""
+LIFT_EVAL_POSITIONS = tuple(round(-0.04 + 0.01 * i, 2) for i in range(9))
+"""Lift evaluation positions [m]: -0.04..0.04 step 0.01, the training positions and six between them.
+
+More positions rather than more seeds: with every reset option given, a deterministic policy's trial does not
+depend on the env seed (only Replay's episode choice does), so a second seed would repeat the first.
+"""
 
 POLICIES: dict[str, tuple[str, ...] | None] = {
     "tact": ("--policy.type=tact", "--policy.variant=tact"),
@@ -179,14 +184,13 @@ PRESETS: dict[str, Preset] = {
         max_episode_steps=150,
     ),
     # The paper's Table I in simulation: 27 lift demonstrations (9 per seen width), four policies, the three
-    # seen widths and an unseen one at 5 positions x 2 seeds. About an hour on 2 CPU cores.
+    # seen widths and an unseen one at 9 positions. About an hour on 2 CPU cores.
     "lift_quick": Preset(
         name="lift_quick",
         task="lift",
         policies=("tact", "tact_wo_vision", "tact_wo_tactile", "replay"),
         conditions=("lift_small", "lift_medium", "lift_large", "lift_unseen"),
         positions=LIFT_EVAL_POSITIONS,
-        seeds=(0, 1),
         train_positions=LIFT_TRAIN_POSITIONS,
         episodes_per_position=9,
         train_widths=tuple(LIFT_BOX_WIDTHS.values()),
@@ -197,8 +201,7 @@ PRESETS: dict[str, Preset] = {
         task="lift",
         policies=("tact", "tact_wo_vision", "tact_wo_tactile", "replay"),
         conditions=("lift_small", "lift_medium", "lift_large", "lift_unseen"),
-        positions=LIFT_EVAL_POSITIONS,
-        seeds=(0, 1, 2, 3),
+        positions=tuple(round(-0.04 + 0.005 * i, 3) for i in range(17)),
         train_positions=LIFT_TRAIN_POSITIONS,
         episodes_per_position=9,
         train_widths=tuple(LIFT_BOX_WIDTHS.values()),
@@ -562,5 +565,28 @@ def _map(fn, work: list, jobs: int):
     # One trial per task, so each result reaches the parent (and the JSONL) as soon as it is done: a kill
     # loses only the trials in flight. Tasks go out in order, and consecutive trials share a checkpoint, so
     # each worker still loads each policy about once (the worker caches it).
-    with mp.get_context("spawn").Pool(jobs, initializer=_init_worker) as pool:
+    with _single_threaded_children(), mp.get_context("spawn").Pool(jobs, initializer=_init_worker) as pool:
         yield from pool.imap_unordered(fn, work, chunksize=1)
+
+
+THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
+"""BLAS/OpenMP thread counts pinned to 1 in the evaluation workers (a user's own setting is kept)."""
+
+
+@contextlib.contextmanager
+def _single_threaded_children():
+    """Spawned workers start with one BLAS/OpenMP thread each (they read it when numpy loads).
+
+    Each worker is one of ``jobs`` processes already. Once, with other jobs running on this 2-core machine, an
+    eval's two workers ran at 100 % CPU and took 815 s for a trial that takes 8 s alone; numpy's OpenBLAS
+    threads oversubscribing the cores are the suspect (not proven: it did not recur when rerun).
+    """
+    saved = {k: os.environ.get(k) for k in THREAD_VARS}
+    for k in THREAD_VARS:
+        os.environ.setdefault(k, "1")
+    try:
+        yield
+    finally:
+        for k, v in saved.items():
+            if v is None:
+                os.environ.pop(k, None)

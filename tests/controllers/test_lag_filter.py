@@ -86,3 +86,17 @@ def test_rotation_lag_batched_and_validation():
     np.testing.assert_array_equal(lag.update(R, 0.002), R)
     with pytest.raises(TactError, match="shape"):
         lag.update(R[0], 0.002)
+
+
+def test_rotation_lag_step_equals_slerp_by_alpha():
+    """The quaternion step is the geodesic slerp of ``rotations.slerp``, for any pair not near 180 deg."""
+    from lerobot_tact.controllers.rotations import slerp
+
+    R0 = Rotation.random(50, random_state=3).as_matrix()
+    R1 = Rotation.random(50, random_state=4).as_matrix()
+    keep = rotation_angle(R0, R1) < np.pi - 1e-2
+    lag = RotationLag(0.16)
+    lag.reset(R0[keep])
+    got = lag.update(R1[keep], 0.002)
+    np.testing.assert_allclose(got, slerp(R0[keep], R1[keep], lag_alpha(0.16, 0.002)), atol=1e-12)
+    assert is_rotation(got, atol=1e-12)

@@ -168,3 +168,15 @@ def test_preset_and_study_errors(tmp_path):
         Study(TINY, tmp_path, jobs=0)
     with pytest.raises(TactError, match="unknown stages"):
         Study(TINY, tmp_path).run(["fly"])
+
+
+def test_eval_workers_start_single_threaded_and_the_parent_env_is_restored(monkeypatch):
+    import os
+
+    from lerobot_tact import study
+
+    monkeypatch.delenv("OMP_NUM_THREADS", raising=False)
+    monkeypatch.setenv("OPENBLAS_NUM_THREADS", "3")  # a user's own choice is kept
+    with study._single_threaded_children():
+        assert os.environ["OMP_NUM_THREADS"] == "1" and os.environ["OPENBLAS_NUM_THREADS"] == "3"
+    assert "OMP_NUM_THREADS" not in os.environ and os.environ["OPENBLAS_NUM_THREADS"] == "3"
