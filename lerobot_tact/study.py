@@ -163,6 +163,18 @@ class Preset:
             )
 
 
+_LIFT_QUICK = Preset(
+    name="lift_quick",
+    task="lift",
+    policies=("tact", "tact_wo_vision", "tact_wo_tactile", "replay"),
+    conditions=("lift_small", "lift_medium", "lift_large", "lift_unseen"),
+    positions=LIFT_EVAL_POSITIONS,
+    train_positions=LIFT_TRAIN_POSITIONS,
+    episodes_per_position=9,
+    train_widths=tuple(LIFT_BOX_WIDTHS.values()),
+    max_episode_steps=150,
+)
+
 PRESETS: dict[str, Preset] = {
     # About 2 hours on 2 CPU cores: four policies, baseline and texture conditions, 2000 steps of a small
     # model.
@@ -185,31 +197,16 @@ PRESETS: dict[str, Preset] = {
     ),
     # The paper's Table I in simulation: 27 lift demonstrations (9 per seen width), four policies, the three
     # seen widths and an unseen one at 9 positions. About an hour on 2 CPU cores.
-    "lift_quick": Preset(
-        name="lift_quick",
-        task="lift",
-        policies=("tact", "tact_wo_vision", "tact_wo_tactile", "replay"),
-        conditions=("lift_small", "lift_medium", "lift_large", "lift_unseen"),
-        positions=LIFT_EVAL_POSITIONS,
-        train_positions=LIFT_TRAIN_POSITIONS,
-        episodes_per_position=9,
-        train_widths=tuple(LIFT_BOX_WIDTHS.values()),
-        max_episode_steps=150,
-    ),
-    "lift_paper": Preset(
+    "lift_quick": _LIFT_QUICK,
+    # The same with the paper's training and twice as many positions.
+    "lift_paper": dataclasses.replace(
+        _LIFT_QUICK,
         name="lift_paper",
-        task="lift",
-        policies=("tact", "tact_wo_vision", "tact_wo_tactile", "replay"),
-        conditions=("lift_small", "lift_medium", "lift_large", "lift_unseen"),
         positions=tuple(round(-0.04 + 0.005 * i, 3) for i in range(17)),
-        train_positions=LIFT_TRAIN_POSITIONS,
-        episodes_per_position=9,
-        train_widths=tuple(LIFT_BOX_WIDTHS.values()),
         steps=50_000,
         size="paper",
         lr=1e-5,
         pretrained_backbone=True,
-        max_episode_steps=150,
     ),
 }
 
