@@ -26,6 +26,7 @@ from lerobot_tact.envs import names
 from lerobot_tact.envs.scene import robot_only_model
 from lerobot_tact.envs.tasks import robot_fallen
 from lerobot_tact.errors import TactError
+from tests.controllers.arm_paths import figure_eight_action
 
 WALKING = {"base_mode": "integrated", "leg_feedforward": True}
 
@@ -169,3 +170,29 @@ def test_walk_to_ends_standing_at_the_commanded_displacement(env, command):
     assert np.linalg.norm(moved[:2] - np.array(command[:2])) < 0.10, moved
     d_yaw = (yaw - yaw0 - command[2] + math.pi) % (2 * math.pi) - math.pi
     assert abs(math.degrees(d_yaw)) < 10.0, math.degrees(d_yaw)
+
+
+@pytest.mark.slow
+def test_wrists_follow_a_figure_eight_while_walking_1m(env):
+    """The standing figure-eight test's arm path, while the robot walks 1 m (back: the table is in front)."""
+    c = _reset_walking(env)
+    p0, R0, _ = _pelvis_pose(env)
+    worst = {}
+    walking = False
+    for k in range(200):  # at most 20 s
+        t = 0.1 * k
+        if k == 20:  # the arms are at the path's centre: walk
+            c.walk_to(-1.0, 0.0, 0.0)
+        _, _, _, _, info = env.step(figure_eight_action(c, t))
+        assert not info["fall"]
+        walking |= c.is_walking
+        if t >= 2.0:
+            for name, err in c.ik.residuals().items():
+                if name.endswith("wrist"):
+                    worst[name] = max(worst.get(name, 0.0), err)
+        if k > 20 and not c.is_walking:
+            break
+    assert walking and not c.is_walking
+    moved = R0.T @ (_pelvis_pose(env)[0] - p0)
+    assert abs(moved[0] + 1.0) < 0.10 and abs(moved[1]) < 0.10, moved
+    assert max(worst.values()) < 0.01, worst

@@ -11,6 +11,7 @@ import pytest
 
 import lerobot_tact  # noqa: F401  (gym ids)
 from lerobot_tact.teleop.scripted import LiftOperator
+from tests.controllers.arm_paths import figure_eight_action
 
 
 @pytest.fixture(scope="module")
@@ -86,33 +87,12 @@ def test_tactile_admittance_yields_to_the_box_and_lowers_the_contact_force():
 
 def test_wrists_follow_a_figure_eight_at_the_workspace_edge_while_balanced(env):
     """Wrist targets trace a figure-eight (0.16 m x 0.12 m, 4 s period) 0.42-0.50 m from the shoulders."""
-    from lerobot_tact.controllers.retargeting import ArmTarget, ArmTargets
-    from lerobot_tact.teleop.scripted import elbow_position
-
     env.reset(seed=0, options={"box_position": 0.2})
     ctrl = env.controller
-    rest = ctrl.retargeter.map(ctrl.rest_action)
     worst = {}
     for k in range(60):  # 6 s: the 2 s start-up ramp, then one full figure-eight
         t = 0.1 * k
-        w = 2 * np.pi * max(t - 2.0, 0.0) / 4.0
-        ramp = min(t / 2.0, 1.0)
-        sides = {}
-        for side, ys in (("left", 1.0), ("right", -1.0)):
-            centre = np.array([0.36, ys * 0.24, 0.22])
-            eight = np.array([0.0, ys * 0.08 * np.sin(w), 0.06 * np.sin(2 * w)])
-            r, arm = rest.side(side), ctrl.robot_arms[side]
-            wrist = r.wrist + ramp * (centre + eight - r.wrist)
-            elbow = elbow_position(
-                np.asarray(arm.shoulder), wrist, arm.upper_arm_length, arm.forearm_length, side[0]
-            )
-            sides[side] = ArmTarget(
-                elbow=elbow,
-                wrist=wrist,
-                wrist_rot=np.eye(3),
-                gripper_opening=np.array(1.0),
-            )
-        _, _, _, _, info = env.step(ctrl.retargeter.inverse_map(ArmTargets(**sides)).astype(np.float32))
+        _, _, _, _, info = env.step(figure_eight_action(ctrl, t))
         assert not info["fall"]
         if t >= 2.0:
             for name, err in ctrl.ik.residuals().items():
