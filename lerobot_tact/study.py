@@ -196,7 +196,7 @@ PRESETS: dict[str, Preset] = {
         max_episode_steps=150,
     ),
     # The paper's Table I in simulation: 27 lift demonstrations (9 per seen width), four policies, the three
-    # seen widths and an unseen one at 9 positions. About an hour on 2 CPU cores.
+    # seen widths and an unseen one at 9 positions. About 40 min on 2 CPU cores (36 min of stages measured).
     "lift_quick": _LIFT_QUICK,
     # The same with the paper's training and twice as many positions.
     "lift_paper": dataclasses.replace(
