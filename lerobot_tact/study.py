@@ -101,6 +101,11 @@ medium / large boxes (seen in training) and an unseen width between medium and s
 """
 
 
+def task_conditions(task: str) -> tuple[str, ...]:
+    """The keys of :data:`CONDITIONS` that belong to study ``task``, in their order."""
+    return tuple(c for c, cond in CONDITIONS.items() if cond.task == task)
+
+
 @dataclasses.dataclass(frozen=True)
 class Preset:
     """What a study run does: which policies, conditions and positions, and how each policy is trained.
@@ -152,8 +157,8 @@ class Preset:
             raise TactError(f"unknown conditions {bad}; valid: {', '.join(CONDITIONS)}")
         bad = [c for c in self.conditions if CONDITIONS[c].task != self.task]
         if bad:
-            valid = [c for c, cond in CONDITIONS.items() if cond.task == self.task]
-            raise TactError(f"conditions {bad} are not {self.task} conditions; valid: {', '.join(valid)}")
+            valid = ", ".join(task_conditions(self.task))
+            raise TactError(f"conditions {bad} are not {self.task} conditions; valid: {valid}")
         if self.train_widths is not None and self.task != "lift":
             raise TactError(f"train_widths {self.train_widths} applies to the lift study only")
         if self.steps < 1 or self.batch_size < 1 or self.episodes_per_position < 1:
@@ -187,7 +192,7 @@ PRESETS: dict[str, Preset] = {
     "paper": Preset(
         name="paper",
         policies=tuple(POLICIES),
-        conditions=tuple(c for c, cond in CONDITIONS.items() if cond.task == "reorient"),
+        conditions=task_conditions("reorient"),
         steps=50_000,
         batch_size=8,
         size="paper",

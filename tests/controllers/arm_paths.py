@@ -30,3 +30,10 @@ def figure_eight_action(ctrl, t: float) -> np.ndarray:
         elbow = elbow_position(shoulder, wrist, arm.upper_arm_length, arm.forearm_length, side[0])
         sides[side] = ArmTarget(elbow=elbow, wrist=wrist, wrist_rot=np.eye(3), gripper_opening=np.array(1.0))
     return ctrl.retargeter.inverse_map(ArmTargets(**sides)).astype(np.float32)
+
+
+def track_wrist_residuals(ctrl, worst: dict[str, float]) -> None:
+    """Update ``worst`` (name -> largest so far [m]) with the IK's current wrist position residuals."""
+    for name, err in ctrl.ik.residuals().items():
+        if name.endswith("wrist"):
+            worst[name] = max(worst.get(name, 0.0), err)

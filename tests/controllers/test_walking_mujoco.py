@@ -26,9 +26,7 @@ from lerobot_tact.envs import names
 from lerobot_tact.envs.scene import robot_only_model
 from lerobot_tact.envs.tasks import robot_fallen
 from lerobot_tact.errors import TactError
-from tests.controllers.arm_paths import figure_eight_action
-
-WALKING = {"base_mode": "integrated", "leg_feedforward": True}
+from tests.controllers.arm_paths import figure_eight_action, track_wrist_residuals
 
 
 @pytest.fixture(scope="module")
@@ -43,7 +41,7 @@ def _reset_walking(env, **params):
     env.reset(seed=0, options={"box_position": 0.2})
     m, d = env.model, env.data
     env.controller = WholeBodyController(
-        m, robot_only_model(), WholeBodyControllerParams(**{**WALKING, **params}), skin=env.skin
+        m, robot_only_model(), WholeBodyControllerParams(**{**kbe.WALKING_MODE, **params}), skin=env.skin
     )
     mujoco.mj_resetDataKeyframe(m, d, m.key(names.KEYFRAME_STAND).id)
     d.qpos[m.jnt_qposadr[m.joint(names.BOX_JOINT).id] + 1] = 0.2
@@ -187,9 +185,7 @@ def test_wrists_follow_a_figure_eight_while_walking_1m(env):
         assert not info["fall"]
         walking |= c.is_walking
         if t >= 2.0:
-            for name, err in c.ik.residuals().items():
-                if name.endswith("wrist"):
-                    worst[name] = max(worst.get(name, 0.0), err)
+            track_wrist_residuals(c, worst)
         if k > 20 and not c.is_walking:
             break
     assert walking and not c.is_walking

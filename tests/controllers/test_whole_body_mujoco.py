@@ -11,7 +11,7 @@ import pytest
 
 import lerobot_tact  # noqa: F401  (gym ids)
 from lerobot_tact.teleop.scripted import LiftOperator
-from tests.controllers.arm_paths import figure_eight_action
+from tests.controllers.arm_paths import figure_eight_action, track_wrist_residuals
 
 
 @pytest.fixture(scope="module")
@@ -95,9 +95,7 @@ def test_wrists_follow_a_figure_eight_at_the_workspace_edge_while_balanced(env):
         _, _, _, _, info = env.step(figure_eight_action(ctrl, t))
         assert not info["fall"]
         if t >= 2.0:
-            for name, err in ctrl.ik.residuals().items():
-                if name.endswith("wrist"):
-                    worst[name] = max(worst.get(name, 0.0), err)
+            track_wrist_residuals(ctrl, worst)
     shoulder = np.asarray(ctrl.robot_arms["left"].shoulder)
     assert 0.42 < np.linalg.norm(np.array([0.36, 0.32, 0.22]) - shoulder) < 0.55  # near the 0.55 m reach
     assert max(worst.values()) < 0.01, worst
