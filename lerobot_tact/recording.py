@@ -141,6 +141,7 @@ def record(
     progress: bool = True,
     max_attempts_factor: int = 3,
     box_widths: list[float] | None = None,
+    position_jitter: float = 0.0,
 ) -> RecordSummary:
     """Record scripted demonstrations (see the module docstring).
 
@@ -161,6 +162,10 @@ def record(
         box_widths: lift and carry only: box widths [m] (reset option ``box_width``), cycled over the kept
             episodes of each position (episode slot j uses ``box_widths[j % len(box_widths)]``); None: the env
             samples.
+        position_jitter: the box of each attempt is placed at ``p + U(-position_jitter, position_jitter)``
+            [m] (a human placing a box by hand), drawn from its own stream seeded by the operator seed; the
+            episode still counts for its nominal position ``p`` (metadata ``box_position``, the placed one is
+            ``placed_position``). 0 places every box exactly at ``p``.
 
     Returns:
         The run summary.
@@ -188,6 +193,8 @@ def record(
         if not box_widths:
             raise TactError("box_widths is empty; give at least one width [m] or None")
     operator_cls = operators[kind]
+    if not (np.isfinite(position_jitter) and position_jitter >= 0.0):
+        raise TactError(f"position_jitter must be a finite distance >= 0 [m], got {position_jitter!r}")
     if episodes_per_position < 1:
         raise TactError(f"episodes_per_position must be >= 1, got {episodes_per_position}")
     root_path = pathlib.Path(root) if root else HF_LEROBOT_HOME / repo_id
@@ -219,7 +226,10 @@ def record(
                 if op_seed in tried:
                     continue
                 operator = operator_cls(base, np.random.default_rng(op_seed))
-                options = {"box_position": float(p)}
+                placed = (
+                    float(p) + float(np.random.default_rng((op_seed, 1)).uniform(-1, 1)) * position_jitter
+                )
+                options = {"box_position": placed}
                 if box_widths:
                     options["box_width"] = box_widths[len(have) % len(box_widths)]
                 obs, info = env.reset(seed=op_seed, options=options)
@@ -240,6 +250,7 @@ def record(
                     entry = {
                         "episode_index": ds.meta.total_episodes - 1,
                         "box_position": float(p),
+                        "placed_position": placed,
                         **{k2: v for k2, v in base.episode_options.items() if k2 != "box_position"},
                         "operator_seed": op_seed,
                         "steps": len(frames),

@@ -23,12 +23,14 @@ import contextlib
 import csv
 import dataclasses
 import json
+import math
 import multiprocessing as mp
 import os
 import pathlib
 import time
 from collections import defaultdict
 from collections.abc import Iterable
+from itertools import pairwise
 
 from lerobot_tact.envs.scene import LIFT_BOX_WIDTHS
 from lerobot_tact.errors import TactError
@@ -127,6 +129,8 @@ class Preset:
         train_seed: ``lerobot-train`` seed.
         task: study task, a key of :data:`STUDY_TASKS` (every condition must belong to it).
         train_widths: lift only: box widths [m] cycled over each position's demonstrations.
+        train_position_jitter: each demonstration's box is placed up to this far [m] from its nominal
+            training position (uniform), as a human placing it by hand would; 0: exactly at the position.
     """
 
     name: str
@@ -145,6 +149,7 @@ class Preset:
     train_seed: int = 1000
     task: str = "reorient"
     train_widths: tuple[float, ...] | None = None
+    train_position_jitter: float = 0.0
 
     def __post_init__(self):
         if self.task not in STUDY_TASKS:
@@ -161,6 +166,14 @@ class Preset:
             raise TactError(f"conditions {bad} are not {self.task} conditions; valid: {valid}")
         if self.train_widths is not None and self.task != "lift":
             raise TactError(f"train_widths {self.train_widths} applies to the lift study only")
+        ordered = sorted(self.train_positions)
+        limit = min((b - a for a, b in pairwise(ordered)), default=math.inf) / 2
+        if not 0.0 <= self.train_position_jitter < limit:
+            raise TactError(
+                f"train_position_jitter {self.train_position_jitter} m must be >= 0 and below half the "
+                f"spacing of train_positions {list(self.train_positions)} ({limit:g} m), so that every "
+                f"demonstration stays nearest to its own position"
+            )
         if self.steps < 1 or self.batch_size < 1 or self.episodes_per_position < 1:
             raise TactError(
                 f"steps {self.steps}, batch_size {self.batch_size} and episodes_per_position "
@@ -305,6 +318,7 @@ class Study:
             self.data_root,
             seed=0,
             box_widths=list(widths) if widths else None,
+            position_jitter=self.preset.train_position_jitter,
         )
         self.log(f"[record] {s.kept} new demonstrations ({s.rejected} rejected) in {s.seconds:.0f} s")
 

@@ -32,6 +32,12 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
         default=None,
         help="lift/carry only: box widths [m] cycled over the episodes, e.g. 0.21,0.27,0.44 (else random)",
     )
+    p.add_argument(
+        "--position-jitter",
+        type=float,
+        default=0.0,
+        help="place each box up to this far [m] from its position, uniformly (a human placing it); default 0",
+    )
     p.add_argument("--no-video", action="store_true", help="store the head camera as images, not video")
     p.add_argument("--push-to-hub", action="store_true", help="push with LeRobot's push_to_hub when done")
     return p
@@ -53,6 +59,7 @@ def run(args) -> int:
         video=not args.no_video,
         tactile_mode=args.tactile_mode,
         box_widths=args.box_widths,
+        position_jitter=args.position_jitter,
     )
     print(
         f"kept {s.kept}, rejected {s.rejected}, operator success {100 * s.success_rate:.0f}% "

@@ -5,6 +5,7 @@ import json
 import numpy as np
 import pytest
 
+from lerobot_tact.errors import TactError
 from lerobot_tact.features import ACTION_NAMES, OBS_TACTILE, STATE_NAMES
 from lerobot_tact.recording import EPISODES_META, SKIN_LAYOUT_FILE, record
 
@@ -115,3 +116,31 @@ def test_plain_act_trains_on_the_recording_unchanged(recorded, tmp_path):
     cfg = json.loads((out / "checkpoints" / "last" / "pretrained_model" / "config.json").read_text())
     assert cfg["type"] == "act"
     assert cfg["input_features"]["observation.tactile"]["shape"] == [326]  # seen (and ignored) by plain ACT
+
+
+def test_position_jitter_places_each_box_near_its_nominal_position(tmp_path):
+    """Jittered demos keep their nominal position (for subsets); the env had the box where it was recorded."""
+    import gymnasium as gym
+
+    kw = dict(keep_failures=True, max_steps=2, video=False, progress=False, position_jitter=0.03)
+    record("KaleidoBoxReorient-v1", [0.1], 3, "local/test_jit", str(tmp_path / "a"), **kw)
+    record("KaleidoBoxReorient-v1", [0.1], 3, "local/test_jit", str(tmp_path / "b"), **kw)
+    meta = [
+        [json.loads(line) for line in (tmp_path / r / "meta" / EPISODES_META).read_text().splitlines()]
+        for r in ("a", "b")
+    ]
+    placed = [m["placed_position"] for m in meta[0]]
+    assert [m["box_position"] for m in meta[0]] == [0.1] * 3
+    assert all(abs(x - 0.1) <= 0.03 for x in placed) and len(set(placed)) == 3
+    assert placed == [m["placed_position"] for m in meta[1]]  # deterministic given the seeds
+    env = gym.make("lerobot_tact/KaleidoBoxReorient-v1")
+    env.reset(seed=meta[0][0]["operator_seed"], options={"box_position": placed[0]})
+    at_placed = env.unwrapped.data.body("box").xpos[1]
+    env.reset(seed=meta[0][0]["operator_seed"], options={"box_position": 0.1})
+    assert abs(at_placed - env.unwrapped.data.body("box").xpos[1] - (placed[0] - 0.1)) < 1e-9
+
+
+@pytest.mark.parametrize("jitter", [-0.01, float("nan")])
+def test_bad_position_jitter_is_refused(tmp_path, jitter):
+    with pytest.raises(TactError, match="position_jitter"):
+        record("KaleidoBoxReorient-v1", [0.0], 1, "local/x", str(tmp_path), position_jitter=jitter)

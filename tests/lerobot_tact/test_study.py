@@ -164,6 +164,9 @@ def test_preset_and_study_errors(tmp_path):
         Preset(name="x", task="lift", policies=("tact",), conditions=("baseline",))
     with pytest.raises(TactError, match="lift study only"):
         Preset(name="x", policies=("tact",), conditions=("baseline",), train_widths=(0.27,))
+    for jitter in (-0.01, 0.05):  # the default positions are 0.1 m apart
+        with pytest.raises(TactError, match=rf"train_position_jitter {jitter} m must be >= 0 .* \(0.05 m\)"):
+            Preset(name="x", policies=("tact",), conditions=("baseline",), train_position_jitter=jitter)
     with pytest.raises(TactError, match="jobs"):
         Study(TINY, tmp_path, jobs=0)
     with pytest.raises(TactError, match="unknown stages"):
