@@ -194,12 +194,14 @@ _LIFT_QUICK = Preset(
 )
 
 PRESETS: dict[str, Preset] = {
-    # About 2 hours on 2 CPU cores: four policies, baseline and texture conditions, 2000 steps of a small
-    # model.
+    # Four policies, baseline and texture conditions, 2000 steps of a small model from scratch. Each demo's
+    # box is placed up to 4 cm from its position: with boxes at exactly three positions the vision (from
+    # scratch) learned three modes and sent the arms to the nearest one (TACT 52 % without jitter, 71 % with).
     "quick": Preset(
         name="quick",
         policies=("tact", "tact_wo_vision", "tact_wo_tactile", "replay"),
         conditions=("baseline", "texture_checker_yellow", "texture_checker_red"),
+        train_position_jitter=0.04,
     ),
     # The full design of the paper's appendix: long on a CPU, practical on one GPU.
     "paper": Preset(
@@ -503,13 +505,15 @@ def markdown(preset: Preset, rows: list[dict], records: list[dict], plots: list[
     conds = list(dict.fromkeys(r["condition"] for r in rows))
     cell = {(r["policy"], r["condition"]): r for r in rows}
     widths = f" (box widths {list(preset.train_widths)} m in turn)" if preset.train_widths else ""
+    j = preset.train_position_jitter
+    jitter = f", each box placed uniformly within +-{j:g} m of its position" if j else ""
     lines = [
         f"# Study `{preset.name}` ({STUDY_TASKS[preset.task][0]})",
         "",
         f"Training: {preset.steps} steps, batch {preset.batch_size}, model size `{preset.size}`, "
         f"lr {preset.lr}, ImageNet backbone {'yes' if preset.pretrained_backbone else 'no (from scratch)'}, "
         f"seed {preset.train_seed}; {preset.episodes_per_position} demos at each of "
-        f"p = {list(preset.train_positions)}{widths}. "
+        f"p = {list(preset.train_positions)}{widths}{jitter}. "
         f"Evaluation: {len(preset.positions)} positions x seeds {list(preset.seeds)}, episodes capped at "
         f"{preset.max_episode_steps} steps.",
         "",

@@ -111,6 +111,8 @@ def test_plots_and_tables_from_a_fixed_fixture(tmp_path):
     assert all(r["falls"] == 1 for r in replay)
     md = markdown(PRESETS["quick"], rows, FIXTURE, paths, tmp_path)
     assert "| tact | 90 (9/10) |" in md and f"| {len(CONDITIONS)}/{10 * len(CONDITIONS)} |" in md
+    assert "each box placed uniformly within +-0.04 m of its position" in md  # the quick preset's jitter
+    assert "placed uniformly" not in markdown(PRESETS["paper"], rows, FIXTURE, paths, tmp_path)
 
 
 def test_data_subsets_are_the_first_demos_of_each_position():
