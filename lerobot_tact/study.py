@@ -194,13 +194,14 @@ _LIFT_QUICK = Preset(
 )
 
 PRESETS: dict[str, Preset] = {
-    # Four policies, baseline and texture conditions, 2000 steps of a small model from scratch. Each demo's
-    # box is placed up to 4 cm from its position: with boxes at exactly three positions the vision (from
-    # scratch) learned three modes and sent the arms to the nearest one (TACT 52 % without jitter, 71 % with).
+    # The seven policies; baseline, texture and admittance-off conditions; 2000 steps of a small model from
+    # scratch (about 2 h on 2 CPU cores). Each demo's box is placed up to 4 cm from its position: with boxes
+    # at exactly three positions the vision (from scratch) learned three modes and sent the arms to the
+    # nearest one (TACT 52 % without jitter, 71 % with).
     "quick": Preset(
         name="quick",
-        policies=("tact", "tact_wo_vision", "tact_wo_tactile", "replay"),
-        conditions=("baseline", "texture_checker_yellow", "texture_checker_red"),
+        policies=tuple(POLICIES),
+        conditions=("baseline", "texture_checker_yellow", "texture_checker_red", "admittance_off"),
         train_position_jitter=0.04,
     ),
     # The full design of the paper's appendix: long on a CPU, practical on one GPU.
