@@ -440,7 +440,7 @@ class Study:
             w = csv.DictWriter(f, fieldnames=list(SUMMARY_FIELDS))
             w.writeheader()
             w.writerows(rows)
-        plots = study_plots.plot_all(records, self.out / "plots")
+        plots = study_plots.plot_all(records, self.out / "plots", order=list(POLICIES))
         md = self.out / "results.md"
         md.write_text(markdown(self.preset, rows, records, plots, self.out))
         return md

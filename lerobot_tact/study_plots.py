@@ -65,15 +65,25 @@ def success_table(records: list[dict]) -> dict[tuple[str, str], tuple[int, int]]
     return {k: (s, n) for k, (s, n) in acc.items()}
 
 
-def plot_all(records: list[dict], out_dir: str | pathlib.Path) -> list[pathlib.Path]:
+def policy_order(records: list[dict], order: list[str] | None = None) -> list[str]:
+    """The records' policies: those in ``order`` first, in its order, then the others as they first appear."""
+    seen = dict.fromkeys(r["policy"] for r in records)
+    order = [p for p in order or () if p in seen]
+    return order + [p for p in seen if p not in order]
+
+
+def plot_all(
+    records: list[dict], out_dir: str | pathlib.Path, order: list[str] | None = None
+) -> list[pathlib.Path]:
     """One bar plot per condition group with data, plus the baseline's per-position plot; returns the PNGs.
 
     A group counts as having data when it has a non-baseline condition (group A needs only the baseline).
+    Policies appear as :func:`policy_order` puts them.
     """
     out_dir = pathlib.Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     table = success_table(records)
-    policies = list(dict.fromkeys(r["policy"] for r in records))
+    policies = policy_order(records, order)
     conds = {c for _, c in table}
     paths = []
     for name, (title, xs) in GROUPS.items():

@@ -103,6 +103,9 @@ FIXTURE = [
 def test_plots_and_tables_from_a_fixed_fixture(tmp_path):
     paths = study_plots.plot_all(FIXTURE, tmp_path)
     assert sorted(p.stem for p in paths) == sorted([*study_plots.GROUPS, "per_position"])
+    seen = list(dict.fromkeys(r["policy"] for r in FIXTURE))
+    assert study_plots.policy_order(FIXTURE) == seen
+    assert study_plots.policy_order(FIXTURE, ["nope", seen[-1]]) == [seen[-1], *seen[:-1]]
     assert all(p.stat().st_size > 1000 for p in paths)
     rows = summarize(FIXTURE)
     tact = next(r for r in rows if r["policy"] == "tact" and r["condition"] == "baseline")
