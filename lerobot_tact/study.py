@@ -195,9 +195,9 @@ _LIFT_QUICK = Preset(
 
 PRESETS: dict[str, Preset] = {
     # The seven policies; baseline, texture and admittance-off conditions; 2000 steps of a small model from
-    # scratch (about 2 h on 2 CPU cores). Each demo's box is placed up to 4 cm from its position: with boxes
-    # at exactly three positions the vision (from scratch) learned three modes and sent the arms to the
-    # nearest one (TACT 52 % without jitter, 71 % with).
+    # scratch (about 2 h 15 min on 2 CPU cores, estimated from measured stage times). Each demo's box is
+    # placed up to 4 cm from its position: with boxes at exactly three positions the vision (from scratch)
+    # learned three modes and sent the arms to the nearest one (TACT 52 % without jitter, 71 % with).
     "quick": Preset(
         name="quick",
         policies=tuple(POLICIES),

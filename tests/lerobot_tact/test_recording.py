@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from lerobot_tact.errors import TactError
-from lerobot_tact.features import ACTION_NAMES, OBS_TACTILE, STATE_NAMES
+from lerobot_tact.features import ACTION_NAMES, OBS_IMAGE_HEAD, OBS_TACTILE, STATE_NAMES
 from lerobot_tact.recording import EPISODES_META, SKIN_LAYOUT_FILE, record
 
 
@@ -119,7 +119,7 @@ def test_plain_act_trains_on_the_recording_unchanged(recorded, tmp_path):
 
 
 def test_position_jitter_places_each_box_near_its_nominal_position(tmp_path):
-    """Jittered demos keep their nominal position (for subsets); the env had the box where it was recorded."""
+    """Jittered demos keep their nominal position (for subsets); the box was where the metadata says."""
     import gymnasium as gym
 
     kw = dict(keep_failures=True, max_steps=2, video=False, progress=False, position_jitter=0.03)
@@ -133,11 +133,17 @@ def test_position_jitter_places_each_box_near_its_nominal_position(tmp_path):
     assert [m["box_position"] for m in meta[0]] == [0.1] * 3
     assert all(abs(x - 0.1) <= 0.03 for x in placed) and len(set(placed)) == 3
     assert placed == [m["placed_position"] for m in meta[1]]  # deterministic given the seeds
+    # The first recorded head image is the env's at the placed position, not at the nominal one.
+    from lerobot.datasets.lerobot_dataset import LeRobotDataset
+
+    first = LeRobotDataset("local/test_jit", root=tmp_path / "a")[0][OBS_IMAGE_HEAD].numpy()
     env = gym.make("lerobot_tact/KaleidoBoxReorient-v1")
-    env.reset(seed=meta[0][0]["operator_seed"], options={"box_position": placed[0]})
-    at_placed = env.unwrapped.data.body("box").xpos[1]
-    env.reset(seed=meta[0][0]["operator_seed"], options={"box_position": 0.1})
-    assert abs(at_placed - env.unwrapped.data.body("box").xpos[1] - (placed[0] - 0.1)) < 1e-9
+    views = {}
+    for p in (placed[0], 0.1):
+        obs, _ = env.reset(seed=meta[0][0]["operator_seed"], options={"box_position": p})
+        views[p] = obs["pixels"]["head"].transpose(2, 0, 1) / 255.0
+    np.testing.assert_allclose(first, views[placed[0]], atol=1e-6)
+    assert np.abs(first - views[0.1]).max() > 0.1
 
 
 @pytest.mark.parametrize("jitter", [-0.01, float("nan")])
