@@ -600,7 +600,9 @@ def _single_threaded_children():
 
     Each worker is one of ``jobs`` processes already. Once, with other jobs running on this 2-core machine, an
     eval's two workers ran at 100 % CPU and took 815 s for a trial that takes 8 s alone; numpy's OpenBLAS
-    threads oversubscribing the cores are the suspect (not proven: it did not recur when rerun).
+    threads oversubscribing the cores were the suspect (not proven: it did not recur when rerun). Later, other
+    processes on that machine were found running under SCHED_FIFO priority 99, set from outside, which starve
+    their neighbours as well; which of the two it was is not known.
     """
     saved = {k: os.environ.get(k) for k in THREAD_VARS}
     for k in THREAD_VARS:
