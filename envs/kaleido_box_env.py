@@ -64,6 +64,13 @@ CARRY_WALK = (-1.0, 0.0, 0.0)
 CARRY_START_HOLD = 1.5
 """Carry: the walk starts once the box has been held up this long [s]."""
 
+_DIVERGENCE_WARNINGS = (
+    mujoco.mjtWarning.mjWARN_BADQPOS,
+    mujoco.mjtWarning.mjWARN_BADQVEL,
+    mujoco.mjtWarning.mjWARN_BADQACC,
+)
+"""MuJoCo's warnings for a diverged state (it resets the data when it raises one): ``sim_unstable``."""
+
 WALKING_MODE = {"base_mode": "integrated", "leg_feedforward": True}
 """``WholeBodyControllerParams`` of the controller's walking mode (``walking_mode=True``; see there)."""
 
@@ -343,9 +350,12 @@ class KaleidoBoxEnv(gym.Env):
         for _ in range(TICKS_PER_STEP):
             d.ctrl[:] = self.controller.tick(d)
             mujoco.mj_step(m, d)
-            if d.warning[mujoco.mjtWarning.mjWARN_BADQACC].number > 0 or not np.all(np.isfinite(d.qpos)):
+            # MuJoCo checks qpos, qvel and qacc inside mj_step and, on a NaN or a huge value, warns and
+            # resets the data to qpos0 (which is finite): the warning counters are what tells.
+            if any(d.warning[w].number for w in _DIVERGENCE_WARNINGS):
                 unstable = True
                 break
+        unstable = unstable or not (np.all(np.isfinite(d.qpos)) and np.all(np.isfinite(d.qvel)))
         if unstable:
             mujoco.mj_resetDataKeyframe(m, d, m.key(names.KEYFRAME_STAND).id)
             mujoco.mj_forward(m, d)

@@ -34,7 +34,14 @@ from itertools import pairwise
 
 from lerobot_tact.envs.scene import LIFT_BOX_WIDTHS
 from lerobot_tact.errors import TactError
-from lerobot_tact.training import build_replay, checkpoint_dir, lerobot_train, trained_steps
+from lerobot_tact.training import (
+    IMAGENET_BACKBONE,
+    build_replay,
+    checkpoint_dir,
+    ensure_backbone_weights,
+    lerobot_train,
+    trained_steps,
+)
 
 STUDY_TASKS: dict[str, tuple[str, str]] = {
     "reorient": ("KaleidoBoxReorient-v1", "local/kaleido_box_reorient"),
@@ -353,6 +360,11 @@ class Study:
                 self._lerobot_train(run, policy, ids)
             self.log(f"[train] {run}: {len(ids)} demonstrations, {time.perf_counter() - t0:.0f} s")
 
+    def _runs_to_train(self) -> list[str]:
+        """The ``lerobot-train`` runs not finished yet (Replay builds need no training)."""
+        runs = train_runs(self.preset)
+        return [r for r, (policy, _) in runs.items() if POLICIES[policy] is not None and not self._finished(r)]
+
     def _finished(self, run: str) -> bool:
         if POLICIES[train_runs(self.preset)[run][0]] is None:
             return (self.checkpoint(run) / "config.json").is_file()
@@ -367,7 +379,7 @@ class Study:
             f"--policy.optimizer_lr={p.lr}",
             f"--policy.optimizer_lr_backbone={p.lr}",
             "--policy.pretrained_backbone_weights="
-            + ("ResNet18_Weights.IMAGENET1K_V1" if p.pretrained_backbone else "null"),
+            + (IMAGENET_BACKBONE if p.pretrained_backbone else "null"),
             "--policy.push_to_hub=false",
             f"--dataset.repo_id={self.repo_id}",
             f"--dataset.root={self.data_root}",
@@ -451,6 +463,8 @@ class Study:
         bad = [s for s in stages if s not in STAGES]
         if bad:
             raise TactError(f"unknown stages {bad}; valid: {', '.join(STAGES)}")
+        if "train" in stages and self.preset.pretrained_backbone and self._runs_to_train():
+            ensure_backbone_weights()  # offline: fail before the recording, not after it
         self.out.mkdir(parents=True, exist_ok=True)
         (self.out / "preset.json").write_text(json.dumps(dataclasses.asdict(self.preset), indent=1))
         for s in STAGES:

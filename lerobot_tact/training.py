@@ -23,6 +23,37 @@ def trained_steps(run_dir: str | os.PathLike) -> int:
     return int(json.loads(step_file.read_text())["step"]) if step_file.is_file() else 0
 
 
+IMAGENET_BACKBONE = "ResNet18_Weights.IMAGENET1K_V1"
+"""The ImageNet weights ACT (and TACT) start their ResNet18 from, as ``--policy.pretrained_backbone_weights``."""
+
+
+def ensure_backbone_weights() -> pathlib.Path:
+    """Make sure torchvision's ``IMAGENET_BACKBONE`` file is in the torch hub cache; return its path.
+
+    ``lerobot-train`` fetches it from download.pytorch.org on first use. Offline, that fails deep inside the
+    trainer's log; this check runs first and says what to do.
+
+    Raises:
+        TactError: if the file is not cached and cannot be downloaded.
+    """
+    import torch
+    from torchvision.models import ResNet18_Weights
+
+    url = ResNet18_Weights.IMAGENET1K_V1.url
+    path = pathlib.Path(torch.hub.get_dir()) / "checkpoints" / os.path.basename(url)
+    if path.is_file():
+        return path
+    try:
+        torch.hub.load_state_dict_from_url(url, progress=False, check_hash=True)
+    except OSError as e:  # urllib's URLError is an OSError
+        raise TactError(
+            f"training from {IMAGENET_BACKBONE} needs {path.name}, which is not in the torch hub cache "
+            f"({path.parent}) and could not be downloaded from {url} ({e}); run once with network access, or "
+            f"copy the file there, or train from scratch (a preset with pretrained_backbone=False)"
+        ) from e
+    return path
+
+
 def run_logged(cmd: list[str], log: str | os.PathLike) -> None:
     """Run ``cmd`` with stdout/stderr appended to ``log`` (offline hub by default); raise on failure."""
     env = dict(os.environ, HF_HUB_OFFLINE=os.environ.get("HF_HUB_OFFLINE", "1"))

@@ -192,3 +192,45 @@ def test_wrists_follow_a_figure_eight_while_walking_1m(env):
     moved = R0.T @ (_pelvis_pose(env)[0] - p0)
     assert abs(moved[0] + 1.0) < 0.10 and abs(moved[1]) < 0.10, moved
     assert max(worst.values()) < 0.01, worst
+
+
+@pytest.mark.parametrize(
+    "velocity", [(-0.1, 0.0, 0.0), (0.0, 0.05, 0.0), (0.0, 0.0, 0.2)], ids=["back", "left", "turn"]
+)
+def test_velocity_mode_walks_at_the_command_and_stops_standing(env, velocity):
+    """Velocity mode (the teleoperator's joystick): 5 s at a velocity, then stop; the robot stands where its
+    footsteps put it."""
+    c = _reset_walking(env)
+    planner = c.walking.planner
+    (mid0, yaw0_plan), (p0, R0, yaw0) = planner.mid_pose(), _pelvis_pose(env)
+    c.set_velocity(*velocity)
+    for k in range(300):  # 5 s of command, then at most 25 s to stop
+        if k == 50:
+            c.stop()
+        _, _, _, _, info = env.step(env.rest_action)
+        assert not info["fall"], k
+        if k > 50 and not c.is_walking:
+            break
+    assert not c.is_walking
+    (mid, yaw_plan), (p, _, yaw) = planner.mid_pose(), _pelvis_pose(env)
+    # The plan went the commanded way, by more than a step of duration * |v| (sideways only every other step
+    # moves: the swing foot never steps inward) and less than 10 (5 s of command, the queue and the stop),
+    # about straight (the stop's re-aimed step and the first
+    # step in place leave up to ~2 cm off the axis), and stopped with the feet side by side.
+    step = np.array(velocity) * planner.params.duration
+    plan_move = R0[:2, :2].T @ (mid - mid0)
+    plan_turn = (yaw_plan - yaw0_plan + math.pi) % (2 * math.pi) - math.pi
+    plan = np.r_[plan_move, plan_turn]
+    axis = int(np.argmax(np.abs(step)))
+    assert 1.5 * abs(step[axis]) <= plan[axis] * np.sign(step[axis]) <= 10 * abs(step[axis]), plan
+    off_axis_tolerance = np.array([0.025, 0.025, math.radians(2.0)])  # [m, m, rad]
+    assert np.all(np.abs(np.delete(plan, axis)) < np.delete(off_axis_tolerance, axis)), plan
+    (pl, yl), (pr, yr) = planner.feet["left"], planner.feet["right"]
+    assert abs(yl - yr) < 1e-9
+    side_by_side = planner.params.stance_width * np.array([-math.sin(yl), math.cos(yl)])
+    np.testing.assert_allclose(pl - pr, side_by_side, atol=0.02)
+    # The robot: it stands where the plan put it (pelvis over the mid-foot pose), within 5 cm and 5 deg.
+    moved = R0.T @ (p - p0)
+    np.testing.assert_allclose(moved[:2], plan_move, atol=0.05)
+    d_yaw = (yaw - yaw0 - plan_turn + math.pi) % (2 * math.pi) - math.pi
+    assert abs(math.degrees(d_yaw)) < 5.0, math.degrees(d_yaw)

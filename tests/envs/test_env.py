@@ -153,3 +153,23 @@ def test_degenerate_rot6d_inside_the_action_space_holds_the_previous_wrist_orien
     np.testing.assert_allclose(after.right.wrist_rot, before.right.wrist_rot, atol=1e-9)
     _, _, _, _, info = env.step(np.zeros(26, np.float32))
     assert info["rot6d_held"] == 2 and not info["fall"]
+
+
+@pytest.mark.parametrize(
+    ("field", "value"), [("qpos", np.nan), ("qvel", 1e12), ("qacc_warmstart", np.nan)], ids=str
+)
+def test_a_physics_divergence_ends_the_episode_with_finite_observations(env, field, value):
+    """A NaN in the state or a blown-up velocity is caught: ``sim_unstable``, terminated, finite obs."""
+    from lerobot_tact.envs import names
+
+    env.reset(seed=0, options={"box_position": 0.0})
+    m, d = env.unwrapped.model, env.unwrapped.data
+    box = m.joint(names.BOX_JOINT).id
+    getattr(d, field)[m.jnt_qposadr[box] if field == "qpos" else m.jnt_dofadr[box]] = value
+    obs, reward, terminated, _, info = env.step(env.unwrapped.rest_action)
+    assert info["sim_unstable"] and terminated and not info["is_success"]
+    assert reward == info["reward_failure"] == -1.0
+    assert all(np.all(np.isfinite(v)) for v in (obs["agent_pos"], obs["tactile"], obs["pixels"]["head"]))
+    env.reset(seed=0)
+    _, _, _, _, info = env.step(env.unwrapped.rest_action)
+    assert not info["sim_unstable"]  # the next episode starts clean

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import dataclasses
 import json
 import subprocess
 
@@ -123,6 +124,40 @@ def test_data_subsets_are_the_first_demos_of_each_position():
     assert episode_subset(eps, 1.0, (-0.1, 0.0, 0.1)) == list(range(30))
     assert episode_subset(eps, 0.2, (-0.1, 0.0, 0.1)) == [0, 1, 10, 11, 20, 21]
     assert episode_subset(eps, 0.01, (0.0,)) == [10]  # never empty
+
+
+def _offline_hub(monkeypatch, tmp_path):
+    """An empty torch hub cache, and a download that fails as it does without network."""
+    import urllib.error
+
+    import torch
+
+    monkeypatch.setattr(torch.hub, "get_dir", lambda: str(tmp_path / "hub"))
+
+    def no_network(url, **kw):
+        raise urllib.error.URLError("[Errno -2] Name or service not known")
+
+    monkeypatch.setattr(torch.hub, "load_state_dict_from_url", no_network)
+
+
+def test_offline_imagenet_backbone_is_refused_before_anything_is_recorded(tmp_path, monkeypatch):
+    _offline_hub(monkeypatch, tmp_path)
+    pretrained = dataclasses.replace(TINY, pretrained_backbone=True)
+    with pytest.raises(TactError, match=r"resnet18-f37072fd\.pth.*not in the torch hub cache.*download"):
+        Study(pretrained, tmp_path / "out").run()
+    assert not (tmp_path / "out").exists()
+    Study(pretrained, tmp_path / "rec").run(stages=["record"])  # recording needs no weights
+    assert (tmp_path / "rec" / "data").is_dir()
+
+
+def test_a_cached_imagenet_backbone_is_used_without_network(tmp_path, monkeypatch):
+    from lerobot_tact.training import ensure_backbone_weights
+
+    _offline_hub(monkeypatch, tmp_path)
+    cached = tmp_path / "hub" / "checkpoints" / "resnet18-f37072fd.pth"
+    cached.parent.mkdir(parents=True)
+    cached.write_bytes(b"weights")
+    assert ensure_backbone_weights() == cached
 
 
 TINY_LIFT = Preset(
