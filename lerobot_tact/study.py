@@ -362,8 +362,8 @@ class Study:
 
     def _runs_to_train(self) -> list[str]:
         """The ``lerobot-train`` runs not finished yet (Replay builds need no training)."""
-        runs = train_runs(self.preset)
-        return [r for r, (policy, _) in runs.items() if POLICIES[policy] is not None and not self._finished(r)]
+        runs = train_runs(self.preset).items()
+        return [r for r, (policy, _) in runs if POLICIES[policy] is not None and not self._finished(r)]
 
     def _finished(self, run: str) -> bool:
         if POLICIES[train_runs(self.preset)[run][0]] is None:

@@ -24,7 +24,7 @@ def trained_steps(run_dir: str | os.PathLike) -> int:
 
 
 IMAGENET_BACKBONE = "ResNet18_Weights.IMAGENET1K_V1"
-"""The ImageNet weights ACT (and TACT) start their ResNet18 from, as ``--policy.pretrained_backbone_weights``."""
+"""ImageNet weights ACT (and TACT) start their ResNet18 from (``--policy.pretrained_backbone_weights``)."""
 
 
 def ensure_backbone_weights() -> pathlib.Path:
