@@ -165,9 +165,9 @@ def test_walk_to_ends_standing_at_the_commanded_displacement(env, command):
         assert not info["fall"]
     p, _, yaw = _pelvis_pose(env)
     moved = R0.T @ (p - p0)  # in the start frame
-    assert np.linalg.norm(moved[:2] - np.array(command[:2])) < 0.10, moved
+    assert np.linalg.norm(moved[:2] - np.array(command[:2])) < 0.05, moved  # the 5 cm
     d_yaw = (yaw - yaw0 - command[2] + math.pi) % (2 * math.pi) - math.pi
-    assert abs(math.degrees(d_yaw)) < 10.0, math.degrees(d_yaw)
+    assert abs(math.degrees(d_yaw)) < 5.0, math.degrees(d_yaw)  # and 5 deg
 
 
 @pytest.mark.slow
