@@ -54,7 +54,24 @@ def lag_alpha(tau: float, dt: float) -> float:
     return float(-np.expm1(-d / tau))
 
 
-class FirstOrderLag:
+class _Lag:
+    """Base of the lags: the blend factor, computed once per step size (a 500 Hz loop asks for the same).
+
+    Subclasses set ``tau`` [s].
+    """
+
+    tau: float
+    _key: tuple | None = None  # (tau, dt) of the cached factor
+    _alpha_dt: float = 1.0
+
+    def _alpha(self, dt: float) -> float:
+        key = (self.tau, dt)
+        if key != self._key:  # a bad tau or dt raises in lag_alpha, so it is never cached
+            self._alpha_dt, self._key = lag_alpha(self.tau, dt), key
+        return self._alpha_dt
+
+
+class FirstOrderLag(_Lag):
     """First-order lag on arrays of any shape (positions, gripper commands, ...).
 
     Args:
@@ -93,7 +110,7 @@ class FirstOrderLag:
         target = np.asarray(x_target, dtype=float)
         if not np.all(np.isfinite(target)):
             raise TactError("FirstOrderLag.update: x_target contains NaN or inf; valid: finite values")
-        alpha = lag_alpha(self.tau, dt)
+        alpha = self._alpha(dt)
         if self._x is None:
             self._x = target.copy()
         elif self._x.shape != target.shape:
@@ -106,7 +123,7 @@ class FirstOrderLag:
         return self._x.copy()
 
 
-class RotationLag:
+class RotationLag(_Lag):
     """First-order lag on rotation matrices along the geodesic (slerp by ``alpha`` each step).
 
     Args:
@@ -150,7 +167,7 @@ class RotationLag:
             The new rotations (a copy).
         """
         target = _check_rot(R_target, "update: R_target")
-        alpha = lag_alpha(self.tau, dt)
+        alpha = self._alpha(dt)
         if self._R is None:
             self._set(target)
         elif self._R.shape != target.shape:

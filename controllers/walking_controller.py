@@ -126,6 +126,11 @@ class WalkingTargets:
         self._diagnostics: dict | None = None
 
     @property
+    def wrench_cmd(self) -> dict:
+        """The commanded sole wrenches ``{side: (6,)}`` [N, N m] at ``t`` (sole frames), not copied."""
+        return self._raw[11]
+
+    @property
     def diagnostics(self) -> dict:
         """The diagnostics dict (see the class docstring), built once on first access."""
         if self._diagnostics is None:

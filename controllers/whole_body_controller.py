@@ -217,7 +217,7 @@ class WholeBodyController:
         self._targets: ArmTargets | None = None
         self._t = 0.0
         self._next_admittance = 0.0
-        self.diagnostics: dict = {}
+        self._last_tick: tuple | None = None
 
     # ------------------------------------------------------------------ setup
     def reset(self, data: mujoco.MjData, action: np.ndarray | None = None) -> None:
@@ -252,12 +252,17 @@ class WholeBodyController:
         self.admittance.reset()
         self._shifts = {k: np.zeros(3) for k in self._shifts}
         self.set_action(self.rest_action if action is None else action)
-        self._pos_lag.reset(self._stack_positions(self._targets))
-        self._rot_lag.reset(np.stack([self._targets.side(_SIDE_NAME[s]).wrist_rot for s in SIDES]))
+        self._pos_lag.reset(self._target_positions)
+        self._rot_lag.reset(self._target_rotations)
 
     def set_action(self, action: np.ndarray) -> None:
         """Set the human arm poses (26,) that the arms follow from now on (retargeted once, here)."""
-        self._targets = self.retargeter.map(action)
+        tg = self._targets = self.retargeter.map(action)
+        # What the lags track, stacked here once rather than on each of the step's 50 ticks.
+        arm_points = [tg.left.elbow, tg.left.wrist, tg.right.elbow, tg.right.wrist]
+        self._target_positions = np.stack(arm_points, dtype=float)
+        self._target_rotations = np.stack([tg.side(_SIDE_NAME[s]).wrist_rot for s in SIDES])
+        self._grippers = {s: float(tg.side(_SIDE_NAME[s]).gripper_opening) for s in SIDES}
 
     # ------------------------------------------------------------------ walking commands
     def walk_to(self, x: float, y: float, yaw: float) -> None:
@@ -288,9 +293,8 @@ class WholeBodyController:
         R_pel = data.xmat[self._pelvis].reshape(3, 3)
 
         # Arm targets: lag, then admittance (in the pelvis frame, like the targets).
-        tg = self._targets
-        pos = self._pos_lag.update(self._stack_positions(tg), dt)
-        rots = self._rot_lag.update(np.stack([tg.side(_SIDE_NAME[s]).wrist_rot for s in SIDES]), dt)
+        pos = self._pos_lag.update(self._target_positions, dt)
+        rots = self._rot_lag.update(self._target_rotations, dt)
         if self.skin is not None and self.params.admittance.enabled and self._t >= self._next_admittance:
             self._next_admittance = self._t + self.params.admittance_period
             wrenches = {
@@ -329,16 +333,28 @@ class WholeBodyController:
             elbows=elbows,
             wrists=wrists,
             wrist_rotations={s: rots[i] @ WRIST_FRAME_OFFSET for i, s in enumerate(SIDES)},
-            grippers={s: float(tg.side(_SIDE_NAME[s]).gripper_opening) for s in SIDES},
+            grippers=self._grippers,
         )
         self.ik.solve(None if integrated else base, targets, dt)
         self._t += dt
-        self.diagnostics = {"t": self._t, **wt.diagnostics, "com_meas": com, "com_target": wt.com}
-        self.diagnostics["phase"] = wt.phase
+        self._last_tick = (self._t, wt, com)
         ctrl = self.ik.q[self._act_ik_qadr]
         if self.params.leg_feedforward:
-            ctrl[self._ff_act] += self._leg_torques(data, self.diagnostics["wrench_cmd"]) * self._ff_inv_kp
+            ctrl[self._ff_act] += self._leg_torques(data, wt.wrench_cmd) * self._ff_inv_kp
         return ctrl
+
+    @property
+    def diagnostics(self) -> dict:
+        """What the last tick computed, for plots; empty before the first tick.
+
+        Keys: ``t``, the walking layer's diagnostics (ZMP, DCM, CoM, feet, wrenches: ``WalkingTargets``),
+        ``com_meas`` and ``com_target``. Built when read: the walking layer's dict costs ~8 us, which a
+        500 Hz loop should not pay on every tick.
+        """
+        if self._last_tick is None:
+            return {}
+        t, wt, com = self._last_tick
+        return {"t": t, **wt.diagnostics, "com_meas": com, "com_target": wt.com, "phase": wt.phase}
 
     @property
     def admittance_shifts(self) -> dict[str, np.ndarray]:
@@ -423,10 +439,6 @@ class WholeBodyController:
         if self.walking is None:
             raise TactError("WholeBodyController.reset(data) must be called before ticking or walking")
         return self.walking
-
-    @staticmethod
-    def _stack_positions(tg: ArmTargets) -> np.ndarray:
-        return np.stack([tg.left.elbow, tg.left.wrist, tg.right.elbow, tg.right.wrist]).astype(float)
 
     def _foot_wrench(self, data: mujoco.MjData, s: str) -> np.ndarray:
         """Ground reaction wrench on the foot at the sole, sole frame (6,) [N, N m].

@@ -169,6 +169,11 @@ class Skin:
             if robot_geom[g] and b in self._skin_body_cells:
                 self._geom_skin_body[g] = b
         self._force6 = np.zeros(6)
+        # Per patch: its cells, and the (P, N) matrix averaging the cells of each patch.
+        self._patch_cells = [np.flatnonzero(layout.patch_ids == p) for p in range(len(layout.patch_names))]
+        self._patch_mean = np.zeros((len(self._patch_cells), n))
+        for p, cells in enumerate(self._patch_cells):
+            self._patch_mean[p, cells] = 1.0 / len(cells)
 
     @property
     def n_cells(self) -> int:
@@ -239,15 +244,17 @@ class Skin:
         hits: dict[int, list] = {}
         for cell, point, force in self.contact_forces(data):
             hits.setdefault(int(self.layout.patch_ids[cell]), []).append((cell, point, force))
+        centroids = self._patch_mean @ pos
+        mean_normals = self._patch_mean @ nrm
+        lengths = np.linalg.norm(mean_normals, axis=1)
         out = {}
         for p, patch in enumerate(self.layout.patch_names):
-            cells = np.flatnonzero(self.layout.patch_ids == p)
-            centroid = pos[cells].mean(axis=0)
             contacts = hits.get(p, [])
             if not contacts:
-                n = nrm[cells].mean(axis=0)  # a full wrap's normals cancel: fall back to the first cell's
-                n = n / np.linalg.norm(n) if np.linalg.norm(n) > 1e-6 else nrm[cells[0]]
-                out[patch] = PatchWrench(np.zeros(3), np.zeros(3), centroid, n, 0.0)
+                # A full wrap's normals cancel: then the first cell's.
+                cells = self._patch_cells[p]
+                n = mean_normals[p] / lengths[p] if lengths[p] > 1e-6 else nrm[cells[0]]
+                out[patch] = PatchWrench(np.zeros(3), np.zeros(3), centroids[p], n, 0.0)
                 continue
             w = np.array([max(np.linalg.norm(f), 1e-9) for _, _, f in contacts])
             point = np.sum([wi * pt for wi, (_, pt, _) in zip(w, contacts, strict=True)], axis=0) / w.sum()
