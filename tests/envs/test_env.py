@@ -173,3 +173,19 @@ def test_a_physics_divergence_ends_the_episode_with_finite_observations(env, fie
     env.reset(seed=0)
     _, _, _, _, info = env.step(env.unwrapped.rest_action)
     assert not info["sim_unstable"]  # the next episode starts clean
+
+
+def test_controller_diagnostics_reach_plots_and_info(env):
+    """What the controller computed on the step's last tick: in ``controller.diagnostics`` and, the scalars,
+    in ``info`` as ``ctrl_*``; standing still, the measured sole wrenches carry the robot's weight."""
+    env.reset(seed=0, options={"box_position": 0.0})
+    _, _, _, _, info = env.step(env.unwrapped.rest_action)
+    m, ctrl = env.unwrapped.model, env.unwrapped.controller
+    diag = ctrl.diagnostics
+    plotted = {"zmp_plan", "zmp_meas", "dcm_plan", "dcm_meas", "com_plan", "com_meas", "com_target"}
+    assert plotted | {"t", "phase", "wrench_cmd", "wrench_meas"} <= diag.keys()
+    assert info["ctrl_t"] == diag["t"] > 0.0
+    assert all(np.all(np.isfinite(diag[k])) for k in plotted)
+    weight = m.body_subtreemass[m.body("pelvis").id] * 9.81
+    carried = sum(w[2] for w in diag["wrench_meas"].values())
+    assert carried == pytest.approx(weight, rel=0.1)
