@@ -215,8 +215,8 @@ def test_velocity_mode_walks_at_the_command_and_stops_standing(env, velocity):
     (mid, yaw_plan), (p, _, yaw) = planner.mid_pose(), _pelvis_pose(env)
     # The plan went the commanded way, by more than a step of duration * |v| (sideways only every other step
     # moves: the swing foot never steps inward) and less than 10 (5 s of command, the queue and the stop),
-    # about straight (the stop's re-aimed step and the first
-    # step in place leave up to ~2 cm off the axis), and stopped with the feet side by side.
+    # about straight (the stop's re-aimed step and the first step in place leave up to ~2 cm off the axis),
+    # and stopped with the feet side by side.
     step = np.array(velocity) * planner.params.duration
     plan_move = R0[:2, :2].T @ (mid - mid0)
     plan_turn = (yaw_plan - yaw0_plan + math.pi) % (2 * math.pi) - math.pi
