@@ -144,10 +144,14 @@ class Skin:
         self.proximity_range = float(proximity_range)
         n = layout.n_cells
         self._body_ids = np.array([model.body(b).id for b in layout.bodies])
+        # Per patch: its cells, and the (P, N) matrix averaging the cells of each patch.
+        self._patch_cells = [layout.patch_cells(patch) for patch in layout.patch_names]
+        self._patch_mean = np.zeros((len(self._patch_cells), n))
+        for p, cells in enumerate(self._patch_cells):
+            self._patch_mean[p, cells] = 1.0 / len(cells)
         self._tactile_slices = []
-        for p, patch in enumerate(layout.patch_names):
+        for patch, cells in zip(layout.patch_names, self._patch_cells, strict=True):
             sid = model.sensor(f"tactile_{patch}").id
-            cells = np.flatnonzero(layout.patch_ids == p)
             if model.sensor_dim[sid] != 3 * len(cells):
                 raise TactError(
                     f"tactile sensor of {patch!r} has {model.sensor_dim[sid]} values, "
@@ -169,11 +173,6 @@ class Skin:
             if robot_geom[g] and b in self._skin_body_cells:
                 self._geom_skin_body[g] = b
         self._force6 = np.zeros(6)
-        # Per patch: its cells, and the (P, N) matrix averaging the cells of each patch.
-        self._patch_cells = [np.flatnonzero(layout.patch_ids == p) for p in range(len(layout.patch_names))]
-        self._patch_mean = np.zeros((len(self._patch_cells), n))
-        for p, cells in enumerate(self._patch_cells):
-            self._patch_mean[p, cells] = 1.0 / len(cells)
 
     @property
     def n_cells(self) -> int:

@@ -39,7 +39,7 @@ def ensure_backbone_weights() -> pathlib.Path:
     import torch
     from torchvision.models import ResNet18_Weights
 
-    url = ResNet18_Weights.IMAGENET1K_V1.url
+    url = ResNet18_Weights[IMAGENET_BACKBONE.split(".")[-1]].url
     path = pathlib.Path(torch.hub.get_dir()) / "checkpoints" / os.path.basename(url)
     if path.is_file():
         return path
