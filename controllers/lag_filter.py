@@ -74,6 +74,10 @@ class _Lag:
 class FirstOrderLag(_Lag):
     """First-order lag on arrays of any shape (positions, gripper commands, ...).
 
+    ``update(x_target, dt)`` is one step towards a target. A loop whose target changes less often than it
+    steps (a 500 Hz controller tracking 10 Hz commands) calls :meth:`set_target` when the target changes and
+    :meth:`advance` each step: the same arithmetic, with the target checked once instead of every step.
+
     Args:
         tau: time constant [s], >= 0 (0 passes the target through).
     """
@@ -81,6 +85,7 @@ class FirstOrderLag(_Lag):
     def __init__(self, tau: float = DEFAULT_TAU) -> None:
         self.tau = _check_tau(tau)
         self._x: np.ndarray | None = None
+        self._target: np.ndarray | None = None
 
     @property
     def value(self) -> np.ndarray | None:
@@ -88,7 +93,7 @@ class FirstOrderLag(_Lag):
         return None if self._x is None else self._x.copy()
 
     def reset(self, x: ArrayLike | None = None) -> None:
-        """Set the state to ``x``; with None, the next ``update`` starts at its target (no transient)."""
+        """Set the state to ``x``; with None, the next step starts at its target (no transient)."""
         if x is None:
             self._x = None
             return
@@ -96,6 +101,39 @@ class FirstOrderLag(_Lag):
         if not np.all(np.isfinite(x)):
             raise TactError("FirstOrderLag.reset: x contains NaN or inf; valid: finite values")
         self._x = x
+
+    def set_target(self, x_target: ArrayLike) -> None:
+        """Set the target that the following :meth:`advance` calls move towards (held constant).
+
+        Raises:
+            TactError: a non-finite target, or one whose shape is not the state's.
+        """
+        target = np.array(x_target, dtype=float)
+        if not np.all(np.isfinite(target)):
+            raise TactError("FirstOrderLag: x_target contains NaN or inf; valid: finite values")
+        if self._x is not None and self._x.shape != target.shape:
+            raise TactError(
+                f"FirstOrderLag: x_target has shape {target.shape}, the state {self._x.shape}; "
+                "valid: the state's shape (reset to change it)"
+            )
+        self._target = target
+
+    def advance(self, dt: float) -> np.ndarray:
+        """Advance by ``dt`` towards the target of :meth:`set_target`; returns the output (a copy)."""
+        target = self._target
+        if target is None:
+            raise TactError("FirstOrderLag.advance: no target; call set_target() or update() first")
+        alpha = self._alpha(dt)
+        if self._x is None or self._x.shape != target.shape:
+            if self._x is not None:  # reset() changed the shape after set_target()
+                raise TactError(
+                    f"FirstOrderLag: the target has shape {target.shape}, the state {self._x.shape}; "
+                    "valid: the state's shape (reset to change it)"
+                )
+            self._x = target.copy()
+        else:
+            self._x = self._x + alpha * (target - self._x)
+        return self._x.copy()
 
     def update(self, x_target: ArrayLike, dt: float) -> np.ndarray:
         """Advance the filter by ``dt`` towards ``x_target`` (held constant over the step).
@@ -107,24 +145,16 @@ class FirstOrderLag(_Lag):
         Returns:
             The new output (a copy).
         """
-        target = np.asarray(x_target, dtype=float)
-        if not np.all(np.isfinite(target)):
-            raise TactError("FirstOrderLag.update: x_target contains NaN or inf; valid: finite values")
-        alpha = self._alpha(dt)
-        if self._x is None:
-            self._x = target.copy()
-        elif self._x.shape != target.shape:
-            raise TactError(
-                f"FirstOrderLag.update: x_target has shape {target.shape}, the state {self._x.shape}; "
-                "valid: the state's shape (reset to change it)"
-            )
-        else:
-            self._x = self._x + alpha * (target - self._x)
-        return self._x.copy()
+        self._alpha(dt)  # a bad dt raises before the target is changed
+        self.set_target(x_target)
+        return self.advance(dt)
 
 
 class RotationLag(_Lag):
     """First-order lag on rotation matrices along the geodesic (slerp by ``alpha`` each step).
+
+    Like :class:`FirstOrderLag`: ``update(R_target, dt)`` is one step, or :meth:`set_target` once and
+    :meth:`advance` each step (the target's quaternions are then computed once).
 
     Args:
         tau: time constant [s], >= 0 (0 passes the target through).
@@ -134,7 +164,9 @@ class RotationLag(_Lag):
         self.tau = _check_tau(tau)
         self._R: np.ndarray | None = None  # (..., 3, 3), the state as matrices
         self._q: np.ndarray | None = None  # (n, 4), the same as unit quaternions (w, x, y, z)
-        self._qt = np.zeros(4)
+        self._rows: list[tuple[np.ndarray, np.ndarray]] = []  # per rotation: (quaternion, matrix row) views
+        self._target: np.ndarray | None = None  # (..., 3, 3)
+        self._qt: list[np.ndarray] = []  # the target's quaternions, one (4,) per rotation
         self._v = np.zeros(3)
 
     @property
@@ -143,18 +175,54 @@ class RotationLag(_Lag):
         return None if self._R is None else self._R.copy()
 
     def reset(self, R: ArrayLike | None = None) -> None:
-        """Set the state to rotations ``R`` (..., 3, 3); with None, ``update`` starts at its target."""
+        """Set the state to rotations ``R`` (..., 3, 3); with None, the next step starts at its target."""
         if R is None:
             self._R = self._q = None
+            self._rows = []
             return
         self._set(_check_rot(R, "reset: R"))
 
     def _set(self, R: np.ndarray) -> None:
-        self._R = R
-        flat = R.reshape(-1, 9)
-        self._q = np.zeros((len(flat), 4))
-        for q, m in zip(self._q, flat, strict=True):
-            mujoco.mju_mat2Quat(q, m)
+        self._R = R.copy()
+        flat = self._R.reshape(-1, 9)  # a view
+        self._q = _quaternions(flat)
+        self._rows = list(zip(self._q, flat, strict=True))
+
+    def set_target(self, R_target: ArrayLike) -> None:
+        """Set the target rotations (..., 3, 3) that the following :meth:`advance` calls move towards.
+
+        Raises:
+            TactError: non-finite values, not (..., 3, 3), or not the state's shape.
+        """
+        target = _check_rot(R_target, "R_target")
+        if self._R is not None and self._R.shape != target.shape:
+            raise TactError(
+                f"RotationLag: R_target has shape {target.shape}, the state {self._R.shape}; "
+                "valid: the state's shape (reset to change it)"
+            )
+        self._target = target
+        self._qt = list(_quaternions(target.reshape(-1, 9)))
+
+    def advance(self, dt: float) -> np.ndarray:
+        """Advance by ``dt`` towards the target of :meth:`set_target`; returns the rotations (a copy)."""
+        target = self._target
+        if target is None:
+            raise TactError("RotationLag.advance: no target; call set_target() or update() first")
+        alpha = self._alpha(dt)
+        if self._R is None or alpha == 1.0:
+            self._set(target)
+        elif self._R.shape != target.shape:  # reset() changed the shape after set_target()
+            raise TactError(
+                f"RotationLag: the target has shape {target.shape}, the state {self._R.shape}; "
+                "valid: the state's shape (reset to change it)"
+            )
+        else:
+            v = self._v
+            for qt, (q, r) in zip(self._qt, self._rows, strict=True):
+                mujoco.mju_subQuat(v, qt, q)  # q exp(v) = qt, v in q's frame (shorter way round)
+                mujoco.mju_quatIntegrate(q, v, alpha)  # q <- q exp(alpha v), normalised
+                mujoco.mju_quat2Mat(r, q)
+        return self._R.copy()
 
     def update(self, R_target: ArrayLike, dt: float) -> np.ndarray:
         """Advance by ``dt`` towards ``R_target`` (..., 3, 3).
@@ -166,26 +234,17 @@ class RotationLag(_Lag):
         Returns:
             The new rotations (a copy).
         """
-        target = _check_rot(R_target, "update: R_target")
-        alpha = self._alpha(dt)
-        if self._R is None:
-            self._set(target)
-        elif self._R.shape != target.shape:
-            raise TactError(
-                f"RotationLag.update: R_target has shape {target.shape}, the state {self._R.shape}; "
-                "valid: the state's shape (reset to change it)"
-            )
-        elif alpha == 1.0:
-            self._set(target)
-        else:
-            qt, v = self._qt, self._v
-            out = self._R.reshape(-1, 9)  # a view: _R is C-contiguous (a copy made by _check_rot)
-            for q, m, r in zip(self._q, target.reshape(-1, 9), out, strict=True):
-                mujoco.mju_mat2Quat(qt, m)
-                mujoco.mju_subQuat(v, qt, q)  # q exp(v) = qt, v in q's frame (shorter way round)
-                mujoco.mju_quatIntegrate(q, v, alpha)  # q <- q exp(alpha v), normalised
-                mujoco.mju_quat2Mat(r, q)
-        return self._R.copy()
+        self._alpha(dt)  # a bad dt raises before the target is changed
+        self.set_target(R_target)
+        return self.advance(dt)
+
+
+def _quaternions(flat: np.ndarray) -> np.ndarray:
+    """Unit quaternions (n, 4) of rotation matrices given as rows (n, 9)."""
+    q = np.zeros((len(flat), 4))
+    for qi, m in zip(q, flat, strict=True):
+        mujoco.mju_mat2Quat(qi, m)
+    return q
 
 
 def _check_rot(R: ArrayLike, what: str) -> np.ndarray:

@@ -262,6 +262,8 @@ class WholeBodyController:
         arm_points = [tg.left.elbow, tg.left.wrist, tg.right.elbow, tg.right.wrist]
         self._target_positions = np.stack(arm_points, dtype=float)
         self._target_rotations = np.stack([tg.side(_SIDE_NAME[s]).wrist_rot for s in SIDES])
+        self._pos_lag.set_target(self._target_positions)
+        self._rot_lag.set_target(self._target_rotations)
         self._grippers = {s: float(tg.side(_SIDE_NAME[s]).gripper_opening) for s in SIDES}
 
     # ------------------------------------------------------------------ walking commands
@@ -293,8 +295,8 @@ class WholeBodyController:
         R_pel = data.xmat[self._pelvis].reshape(3, 3)
 
         # Arm targets: lag, then admittance (in the pelvis frame, like the targets).
-        pos = self._pos_lag.update(self._target_positions, dt)
-        rots = self._rot_lag.update(self._target_rotations, dt)
+        pos = self._pos_lag.advance(dt)
+        rots = self._rot_lag.advance(dt)
         if self.skin is not None and self.params.admittance.enabled and self._t >= self._next_admittance:
             self._next_admittance = self._t + self.params.admittance_period
             wrenches = {

@@ -35,7 +35,7 @@ class KaleidoBoxEnvConfig(EnvConfig):
     """The Kaleido stand-in humanoid with an e-skin and box tasks (TACT paper)."""
 
     task: str | None = (
-        "KaleidoBoxReorient-v1"  # gym task: KaleidoBoxReorient-v1, KaleidoBoxLift-v2, KaleidoBoxCarry-v2
+        "KaleidoBoxReorient-v1"  # gym task: KaleidoBoxReorient-v1, KaleidoBoxLift-v3, KaleidoBoxCarry-v3
     )
     fps: int = 10  # policy rate [Hz] (one env step = 0.1 s of 500 Hz control)
     episode_length: int = 300  # max env steps per episode
@@ -45,6 +45,7 @@ class KaleidoBoxEnvConfig(EnvConfig):
     box_position: float | None = None  # lateral box position p [m]; None samples U(-0.2, 0.2) per episode
     size_scale: float = 1.0  # box size scale, 0.92..1.08
     box_width: float | None = None  # lift box width [m]; None samples 0.21/0.27/0.44
+    box_mass: float | None = None  # box mass [kg], 0.05..3; None: the task box's (reorient 1.0, lift 0.4)
     texture: str = "sponge"  # box texture: sponge, checker_yellow, checker_red
     admittance: bool = True  # tactile admittance in the controller
     calibration: str | None = None  # operator calibration JSON (None: HRC defaults)
@@ -98,6 +99,7 @@ class KaleidoBoxEnvConfig(EnvConfig):
             "box_position": self.box_position,
             "size_scale": self.size_scale,
             "box_width": self.box_width,
+            "box_mass": self.box_mass,
             "texture": self.texture,
             "admittance": self.admittance,
             "calibration": self.calibration,

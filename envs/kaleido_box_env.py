@@ -18,6 +18,7 @@ from lerobot_tact.controllers.whole_body_controller import (
 )
 from lerobot_tact.envs import names
 from lerobot_tact.envs.scene import (
+    BOX_MASS_RANGE,
     LIFT_BOX_WIDTHS,
     SIZE_SCALE_RANGE,
     TEXTURES,
@@ -90,7 +91,15 @@ not define a rotation: that wrist keeps its previous orientation command (``info
 TOUCH_MAX = 50.0
 """Upper bound of the touch intensity in the observation space [mm of virtual indentation]."""
 
-RESET_OPTIONS = ("box_position", "size_scale", "box_width", "texture", "admittance", "calibration")
+RESET_OPTIONS = (
+    "box_position",
+    "size_scale",
+    "box_width",
+    "box_mass",
+    "texture",
+    "admittance",
+    "calibration",
+)
 
 FRAMEWORK_OPTION_PREFIX = "lerobot_"
 """Reset options with this prefix are signals between LeRobot's own wrappers (``lerobot-eval`` passes
@@ -120,9 +129,9 @@ class KaleidoBoxEnv(gym.Env):
       a wrong face (``wrong_face``: tipped forward or back), leaves the table or is lifted clear > 0.5 s, or
       the robot falls. Position-sensitive: an arm placed for a box a few cm off meets the box's near face
       instead of its side and tips it forward.
-    - ``lift`` (``KaleidoBoxLift-v2``): hold the fragile box >= 0.10 m above the table for 3 s. Fails when it
+    - ``lift`` (``KaleidoBoxLift-v3``): hold the fragile box >= 0.10 m above the table for 3 s. Fails when it
       is dropped or crushed (> 80 N for > 0.3 s), or the robot falls.
-    - ``carry`` (``KaleidoBoxCarry-v2``): lift, then keep holding while the env walks the robot 1 m back
+    - ``carry`` (``KaleidoBoxCarry-v3``): lift, then keep holding while the env walks the robot 1 m back
       (``CARRY_WALK``, once the box has been held up for ``CARRY_START_HOLD``); succeeds when the walk is over
       and the box is still held; fails as lift. The controller runs in its walking mode (``walking_mode``).
 
@@ -160,6 +169,7 @@ class KaleidoBoxEnv(gym.Env):
     | ``box_position`` | sampled U(-0.2, 0.2) | lateral box position p [m] (reset option too) |
     | ``size_scale`` | 1.0 | box size scale, 0.92..1.08 (reset option too) |
     | ``box_width`` | sampled from the paper's 0.21 / 0.27 / 0.44 m | lift box width [m] (reset option too) |
+    | ``box_mass`` | None: 1.0 (reorient), 0.4 (lift) | box mass [kg], 0.05..3 (reset option too) |
     | ``texture`` | ``"sponge"`` | ``sponge``, ``checker_yellow``, ``checker_red`` (reset option too) |
     | ``admittance`` | True | tactile admittance on/off (reset option too) |
     | ``calibration`` | HRC defaults | operator calibration: a ``Calibration`` or a JSON path (reset option) |
@@ -169,6 +179,9 @@ class KaleidoBoxEnv(gym.Env):
     | | | floating base, leg torque feedforward; off: IK re-seeded with the measured pelvis |
 
     ## Version history
+    * v3 (``lift`` and ``carry``; ``reorient`` stays v1): MuJoCo's noslip solver runs in the lift scenes
+      (``scene.LIFT_NOSLIP_ITERATIONS``): a squeezed box no longer creeps out of the grip under its weight.
+      New option ``box_mass`` (all versions' tasks). v2 is retired (git history up to commit 0e0c985).
     * v2 (``lift`` and ``carry``; ``reorient`` stays v1): the lift box's contacts have torsional friction
       (``scene.LIFT_BOX_CONDIM``: a squeezed box no longer pivots freely about point contacts); ``carry``
       runs the controller in its walking mode (in v1 the default, measured-base, mode fell within two steps
@@ -192,6 +205,7 @@ class KaleidoBoxEnv(gym.Env):
         box_position: float | None = None,
         size_scale: float = 1.0,
         box_width: float | None = None,
+        box_mass: float | None = None,
         texture: str = "sponge",
         admittance: bool = True,
         calibration=None,
@@ -220,6 +234,7 @@ class KaleidoBoxEnv(gym.Env):
             "box_position": box_position,
             "size_scale": size_scale,
             "box_width": box_width,
+            "box_mass": box_mass,
             "texture": texture,
             "admittance": admittance,
             "calibration": calibration,
@@ -264,6 +279,9 @@ class KaleidoBoxEnv(gym.Env):
         s = opts.get("size_scale")
         if s is not None and not SIZE_SCALE_RANGE[0] - 1e-9 <= s <= SIZE_SCALE_RANGE[1] + 1e-9:
             raise TactError(f"size_scale {s} outside {SIZE_SCALE_RANGE}")
+        mass = opts.get("box_mass")
+        if mass is not None and not (np.isfinite(mass) and BOX_MASS_RANGE[0] <= mass <= BOX_MASS_RANGE[1]):
+            raise TactError(f"box_mass {mass} [kg] outside {list(BOX_MASS_RANGE)}")
         tex = opts.get("texture")
         if tex is not None and tex not in TEXTURES:
             raise TactError(f"unknown texture {tex!r}; valid: {', '.join(TEXTURES)}")
@@ -294,6 +312,7 @@ class KaleidoBoxEnv(gym.Env):
             box_width=opts["box_width"],
             size_scale=float(opts["size_scale"]),
             texture=opts["texture"],
+            box_mass=None if opts["box_mass"] is None else float(opts["box_mass"]),
         )
         if scene != self._scene or self.model is None:
             self._load_scene(scene)
@@ -352,7 +371,7 @@ class KaleidoBoxEnv(gym.Env):
             mujoco.mj_step(m, d)
             # MuJoCo checks qpos, qvel and qacc inside mj_step and, on a NaN or a huge value, warns and
             # resets the data to qpos0 (which is finite): the warning counters are what tells.
-            if any(d.warning[w].number for w in _DIVERGENCE_WARNINGS):
+            if any(w.number for w in self._divergence_counters):
                 unstable = True
                 break
         unstable = unstable or not (np.all(np.isfinite(d.qpos)) and np.all(np.isfinite(d.qvel)))
@@ -426,6 +445,8 @@ class KaleidoBoxEnv(gym.Env):
         self._scene = scene
         self.model = _cached_scene(scene)
         self.data = mujoco.MjData(self.model)
+        # Live views of the divergence warning counters (indexing data.warning each tick costs 6 us).
+        self._divergence_counters = [self.data.warning[w] for w in _DIVERGENCE_WARNINGS]
         self.skin = Skin(self.model, self.layout)
         self._state_qadr = np.array(
             [self.model.jnt_qposadr[self.model.joint(j).id] for j in names.ARM_JOINTS]

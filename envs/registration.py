@@ -11,8 +11,8 @@ NAMESPACE = "lerobot_tact"
 
 GYM_TASKS = {
     "KaleidoBoxReorient-v1": ("reorient", 300),
-    "KaleidoBoxLift-v2": ("lift", 250),
-    "KaleidoBoxCarry-v2": ("carry", 450),
+    "KaleidoBoxLift-v3": ("lift", 250),
+    "KaleidoBoxCarry-v3": ("carry", 450),
 }
 """Gym task id -> (env task, default max_episode_steps at 10 Hz)."""
 

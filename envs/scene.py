@@ -49,6 +49,9 @@ LIFT_BOX_DEPTH_HEIGHT = (0.22, 0.20)
 LIFT_BOX_MASS = 0.4
 """Lift box mass [kg]: thin paper walls."""
 
+BOX_MASS_RANGE = (0.05, 3.0)
+"""Allowed box masses [kg] (``SceneOptions.box_mass``; the defaults are the task boxes' own)."""
+
 LIFT_BOX_CONDIM = 4
 """Lift box contact dimensionality: 4 adds torsional friction about the normal (coefficient 0.02 m).
 
@@ -57,6 +60,18 @@ twisting about the face normal (a uniform line of length L: mu L / 4 ~ 0.02 m). 
 (condim 3) nothing resisted it: the squeezed box pivoted 30-46 deg about the forearm contacts as it was
 lifted, until its centre hung below them, and then slipped out (the scripted lift failed 7 of 16 times at
 p = 0); with 4, 10-16 deg.
+"""
+
+LIFT_NOSLIP_ITERATIONS = 10
+"""Iterations of MuJoCo's noslip solver in the lift scenes (``mjOption.noslip_iterations``; 0 elsewhere).
+
+MuJoCo's friction is a soft constraint: under a sustained tangential load a contact creeps at a small steady
+velocity instead of sticking. A box squeezed between two forearms is held by nothing but that friction, so
+it crept down and twisted out of the grip. A 1 kg box in the carry env with the scripted grip was held
+through the walk in 0 of 3 carries; with noslip in 5 of 9, and in 6 of 6 with a 1.4x deeper press. The
+noslip post-pass removes the creep in the friction dimensions (MuJoCo documentation, ``noslip_iterations``:
+"useful for grasping"). It costs ~25 us per ``mj_step`` in a lift scene (55 -> 80 us), so it is on only
+where a grasp carries a load: the reorientation box is pushed and tipped, never held.
 """
 
 SIZE_SCALE_RANGE = (0.92, 1.08)
@@ -87,12 +102,15 @@ class SceneOptions:
         box_width: lift box width [m] (ignored for ``reorient``).
         size_scale: scale of all box dimensions (0.92..1.08).
         texture: one of ``TEXTURES``.
+        box_mass: box mass [kg] in ``BOX_MASS_RANGE``; None: the task box's own (``REORIENT_BOX_MASS``,
+            ``LIFT_BOX_MASS``). The inertia is the solid box's of that mass.
     """
 
     box: str = "reorient"
     box_width: float = LIFT_BOX_WIDTHS["medium"]
     size_scale: float = 1.0
     texture: str = "sponge"
+    box_mass: float | None = None
 
     def __post_init__(self):
         if self.box not in TASK_BOXES:
@@ -104,6 +122,8 @@ class SceneOptions:
             raise TactError(f"size_scale {self.size_scale} outside the allowed range [{lo}, {hi}]")
         if not 0.15 <= self.box_width <= 0.50:
             raise TactError(f"box_width {self.box_width} [m] outside [0.15, 0.50]")
+        if self.box_mass is not None and not BOX_MASS_RANGE[0] <= self.box_mass <= BOX_MASS_RANGE[1]:
+            raise TactError(f"box_mass {self.box_mass} [kg] outside {list(BOX_MASS_RANGE)}")
 
     @property
     def box_size(self) -> tuple[float, float, float]:
@@ -115,8 +135,10 @@ class SceneOptions:
         return tuple(self.size_scale * s for s in base)
 
     @property
-    def box_mass(self) -> float:
-        """Box mass [kg]."""
+    def mass(self) -> float:
+        """Box mass [kg]: ``box_mass``, or the task box's own."""
+        if self.box_mass is not None:
+            return float(self.box_mass)
         return REORIENT_BOX_MASS if self.box == "reorient" else LIFT_BOX_MASS
 
 
@@ -240,7 +262,7 @@ def _add_world(spec: mujoco.MjSpec, opts: SceneOptions) -> None:
         name=names.BOX_GEOM,
         type=mujoco.mjtGeom.mjGEOM_BOX,
         size=[sx / 2, sy / 2, sz / 2],
-        mass=opts.box_mass,
+        mass=opts.mass,
         material="box",
         friction=[0.9, 0.02, 0.001],
         solref=list(SPONGE_SOLREF),
@@ -249,6 +271,7 @@ def _add_world(spec: mujoco.MjSpec, opts: SceneOptions) -> None:
     g.contype, g.conaffinity, g.group = 1, 3, names.WORLD_GEOM_GROUP
     if opts.box == "lift":
         g.condim = LIFT_BOX_CONDIM
+        spec.option.noslip_iterations = LIFT_NOSLIP_ITERATIONS
 
     cam = spec.worldbody.add_camera(name=names.VIEWER_CAMERA, pos=[2.3, -1.6, 1.8])
     cam.mode = mujoco.mjtCamLight.mjCAMLIGHT_TARGETBODY

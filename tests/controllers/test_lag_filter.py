@@ -100,3 +100,36 @@ def test_rotation_lag_step_equals_slerp_by_alpha():
     got = lag.update(R1[keep], 0.002)
     np.testing.assert_allclose(got, slerp(R0[keep], R1[keep], lag_alpha(0.16, 0.002)), atol=1e-12)
     assert is_rotation(got, atol=1e-12)
+
+
+def test_set_target_then_advance_is_update_bit_for_bit():
+    """The 500 Hz path (target set once, advanced each tick) computes exactly what ``update`` does."""
+    rng = np.random.default_rng(5)
+    x0, x1 = rng.normal(size=(2, 4, 3))
+    R0 = Rotation.random(2, random_state=6).as_matrix()
+    R1 = Rotation.random(2, random_state=7).as_matrix()
+    a, b = FirstOrderLag(0.16), FirstOrderLag(0.16)
+    ra, rb = RotationLag(0.16), RotationLag(0.16)
+    a.reset(x0), b.reset(x0), ra.reset(R0), rb.reset(R0)
+    target, R_target = x1.copy(), R1.copy()
+    b.set_target(target)
+    rb.set_target(R_target)
+    target[:] = 0.0  # the lags keep their own copies of the targets
+    R_target[:] = 0.0
+    for _ in range(30):
+        np.testing.assert_array_equal(b.advance(0.002), a.update(x1, 0.002))
+        np.testing.assert_array_equal(rb.advance(0.002), ra.update(R1, 0.002))
+    assert rotation_angle(rb.value[0], R1[0]) < rotation_angle(R0[0], R1[0])
+
+
+def test_advance_needs_a_target_and_set_target_checks_it():
+    for lag, bad_shape in ((FirstOrderLag(), np.zeros(2)), (RotationLag(), np.eye(3)[None].repeat(3, 0))):
+        with pytest.raises(TactError, match="set_target"):
+            lag.advance(0.002)
+        lag.update(np.eye(3)[None].repeat(2, 0) if isinstance(lag, RotationLag) else np.zeros(3), 0.002)
+        with pytest.raises(TactError, match="shape"):
+            lag.set_target(bad_shape)
+    with pytest.raises(TactError, match="NaN"):
+        FirstOrderLag().set_target([0.0, np.inf])
+    with pytest.raises(TactError, match="non-finite"):
+        RotationLag().set_target(np.full((3, 3), np.nan))

@@ -7,6 +7,7 @@ import pytest
 import lerobot_tact  # noqa: F401  (registers the gym ids)
 from lerobot_tact.envs.kaleido_box_config import KaleidoBoxEnvConfig
 from lerobot_tact.envs.kaleido_box_env import KaleidoBoxEnv
+from lerobot_tact.envs.scene import LIFT_NOSLIP_ITERATIONS
 from lerobot_tact.errors import TactError
 
 
@@ -189,3 +190,45 @@ def test_controller_diagnostics_reach_plots_and_info(env):
     weight = m.body_subtreemass[m.body("pelvis").id] * 9.81
     carried = sum(w[2] for w in diag["wrench_meas"].values())
     assert carried == pytest.approx(weight, rel=0.1)
+
+
+def test_box_mass_option_sets_a_solid_box_of_that_mass_and_rejects_bad_values():
+    """``box_mass`` (constructor or reset option) gives the box that mass and a solid box's inertia."""
+    from lerobot_tact.envs import names
+    from lerobot_tact.envs.scene import BOX_MASS_RANGE, LIFT_BOX_MASS
+
+    def box_mass_and_inertia(e):
+        b = e.model.body(names.BOX_BODY).id
+        return float(e.model.body_mass[b]), np.sort(e.model.body_inertia[b])
+
+    e = KaleidoBoxEnv(task="lift", box_width=0.27)
+    e.reset(seed=0)
+    m0, I0 = box_mass_and_inertia(e)
+    assert m0 == pytest.approx(LIFT_BOX_MASS)
+    e.reset(seed=0, options={"box_mass": 1.0})
+    m1, I1 = box_mass_and_inertia(e)
+    assert m1 == pytest.approx(1.0)
+    np.testing.assert_allclose(I1, I0 * (1.0 / LIFT_BOX_MASS), rtol=1e-9)  # same shape, scaled
+    sx, sy, sz = e.model.geom_size[e.model.geom(names.BOX_GEOM).id] * 2
+    expected = np.sort([(sy**2 + sz**2) / 12, (sx**2 + sz**2) / 12, (sx**2 + sy**2) / 12])
+    np.testing.assert_allclose(I1, expected, rtol=1e-6)
+    e.reset(seed=0)  # the constructor's default again
+    assert box_mass_and_inertia(e)[0] == pytest.approx(LIFT_BOX_MASS)
+    for bad in (0.0, BOX_MASS_RANGE[1] + 0.5, float("nan")):
+        with pytest.raises(TactError, match=r"box_mass .* outside \[0\.05, 3\.0\]"):
+            e.reset(seed=0, options={"box_mass": bad})
+    with pytest.raises(TactError, match="box_mass"):
+        KaleidoBoxEnv(task="lift", box_mass=-1.0)
+    e.close()
+
+
+@pytest.mark.parametrize(
+    ("task", "noslip"), [("reorient", 0), ("lift", LIFT_NOSLIP_ITERATIONS), ("carry", LIFT_NOSLIP_ITERATIONS)]
+)
+def test_noslip_runs_in_the_lift_scenes_only(task, noslip):
+    """The lift box is held by friction alone, so its scenes remove MuJoCo's friction creep (v3)."""
+    assert LIFT_NOSLIP_ITERATIONS > 0
+    e = KaleidoBoxEnv(task=task)
+    e.reset(seed=0)
+    assert e.model.opt.noslip_iterations == noslip
+    e.close()

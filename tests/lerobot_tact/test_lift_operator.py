@@ -26,7 +26,7 @@ def test_lift_operator_succeeds_at_each_width(width):
     from lerobot_tact.envs.tasks import CRUSH_FORCE
     from lerobot_tact.teleop.scripted import LiftOperator
 
-    env = gym.make("lerobot_tact/KaleidoBoxLift-v2", max_episode_steps=150)
+    env = gym.make("lerobot_tact/KaleidoBoxLift-v3", max_episode_steps=150)
     base = env.unwrapped
     wins = 0
     touch_seen = False
@@ -52,7 +52,7 @@ def test_lift_operator_succeeds_at_each_width(width):
     assert touch_seen, f"width {width}: no touch cell registered the held box in any success"
 
 
-@pytest.mark.parametrize("task", ["KaleidoBoxLift-v2", "KaleidoBoxCarry-v2"])
+@pytest.mark.parametrize("task", ["KaleidoBoxLift-v3", "KaleidoBoxCarry-v3"])
 def test_lift_recording_reads_back(tmp_path, task):
     """One short lift (or carry) episode recorded with keep_failures (width a parameter) reads back."""
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
@@ -95,7 +95,7 @@ def test_carry_operator_holds_the_box_while_the_env_walks_1m(width):
     from lerobot_tact.envs.kaleido_box_env import CARRY_WALK
     from lerobot_tact.teleop.scripted import LiftOperator
 
-    env = gym.make("lerobot_tact/KaleidoBoxCarry-v2", max_episode_steps=300)
+    env = gym.make("lerobot_tact/KaleidoBoxCarry-v3", max_episode_steps=300)
     base = env.unwrapped
     for seed, p in ((0, -0.04), (2, 0.04)):
         op = LiftOperator(base, np.random.default_rng(seed))
@@ -114,4 +114,66 @@ def test_carry_operator_holds_the_box_while_the_env_walks_1m(width):
         assert info["box_height"] > 0.10 and not info["fall"]
         moved = base.data.body("pelvis").xpos - pelvis0
         assert abs(moved[0] - CARRY_WALK[0]) < 0.05 and abs(moved[1]) < 0.05, moved
+    env.close()
+
+
+def test_squeeze_scales_the_press_depth_and_is_checked():
+    """``squeeze`` deepens the press and nothing else of the seeded plan; a bad one names what is allowed."""
+    import dataclasses
+
+    from lerobot_tact.envs.kaleido_box_env import KaleidoBoxEnv
+    from lerobot_tact.errors import TactError
+    from lerobot_tact.teleop.scripted import LiftOperator
+
+    env = KaleidoBoxEnv(task="lift", box_width=0.27, box_position=0.0)
+    env.reset(seed=0)
+    plans = {}
+    for squeeze in (1.0, 1.4):
+        op = LiftOperator(env, np.random.default_rng(3), squeeze=squeeze)
+        op.reset()
+        plans[squeeze] = op.plan
+    assert plans[1.4].press_depth == pytest.approx(1.4 * plans[1.0].press_depth)
+    for f in dataclasses.fields(plans[1.0]):
+        if f.name != "press_depth":
+            np.testing.assert_array_equal(getattr(plans[1.4], f.name), getattr(plans[1.0], f.name))
+    for bad in (0.0, -1.0, float("nan")):
+        with pytest.raises(TactError, match="squeeze"):
+            LiftOperator(env, np.random.default_rng(0), squeeze=bad)
+    env.close()
+
+
+@pytest.mark.slow
+def test_a_1kg_box_is_carried_1m_and_held_30s_standing():
+    """The whole-body issue's check: a 1 kg box between the forearms, walked 1 m and held 30 s standing.
+
+    The carry env with ``box_mass=1.0`` (2.5x the fragile box) and the operator's grip 1.4x deeper: lift,
+    the env's 1 m walk back, then 30 s more standing with the box held, without a fall, drop or crush.
+    """
+    import gymnasium as gym
+
+    import lerobot_tact  # noqa: F401  (gym ids)
+    from lerobot_tact.envs.kaleido_box_env import CARRY_WALK
+    from lerobot_tact.teleop.scripted import LiftOperator
+
+    env = gym.make("lerobot_tact/KaleidoBoxCarry-v3", box_mass=1.0).unwrapped
+    for seed, p in ((0, -0.04), (1, 0.0)):
+        op = LiftOperator(env, np.random.default_rng(seed), squeeze=1.4)
+        env.reset(seed=seed, options={"box_width": 0.27, "box_position": p})
+        assert env.model.body_mass[env.model.body("box").id] == pytest.approx(1.0)
+        op.reset()
+        pelvis0 = env.data.body("pelvis").xpos.copy()
+        for k in range(300):
+            _, _, term, _, info = env.step(op.act(k * 0.1))
+            if term:
+                break
+        assert info["is_success"], f"seed {seed}: carry {info['failure_reason'] or 'timeout'}"
+        moved = env.data.body("pelvis").xpos - pelvis0
+        assert abs(moved[0] - CARRY_WALK[0]) < 0.05 and abs(moved[1]) < 0.05, moved
+        lowest = np.inf
+        for j in range(k + 1, k + 1 + 300):  # 30 s more, standing
+            _, _, _, _, info = env.step(op.act(j * 0.1))
+            failed = info["fall"] or info["crushed"] or info["dropped"]
+            assert not failed, f"seed {seed}: {info['failure_reason']} at {j * 0.1:.1f} s"
+            lowest = min(lowest, info["box_height"])
+        assert lowest > 0.10, f"seed {seed}: the box sank to {lowest:.3f} m above the table while standing"
     env.close()

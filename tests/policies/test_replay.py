@@ -119,8 +119,8 @@ def test_errors():
     ("task", "batch_size"),
     [
         ("KaleidoBoxReorient-v1", 1),
-        ("KaleidoBoxLift-v2", 1),
-        ("KaleidoBoxCarry-v2", 1),
+        ("KaleidoBoxLift-v3", 1),
+        ("KaleidoBoxCarry-v3", 1),
         # Passes on its own (27 s); inside the full suite both forkserver workers spun at 95 % CPU for minutes
         # (not understood yet), so the async batch runs with the slow tests.
         pytest.param("KaleidoBoxReorient-v1", 2, marks=pytest.mark.slow),
