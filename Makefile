@@ -25,7 +25,7 @@ help:
 	@echo "make test    run the fast test suite (pytest, 'slow' tests excluded)"
 	@echo "make venv    create $(VENV) and install the package editable with its dev extra"
 	@echo "make lint    ruff check + format check"
-	@echo "make bench   physics / skin / render, IK (mink vs fast) and env-step cost, side by side"
+	@echo "make bench   physics / skin / render, IK (mink vs fast), env-step cost; largest push survived"
 	@echo "make clean   remove the demo outputs and caches (distclean also removes $(VENV))"
 
 # Prints the path of the first Python >= 3.12 it finds; fails if there is none.
@@ -77,6 +77,7 @@ bench: $(STAMP)
 	$(PY) benchmarks/bench_physics.py
 	$(PY) benchmarks/bench_ik.py
 	$(PY) benchmarks/bench_env.py
+	$(PY) benchmarks/bench_push.py
 
 clean:
 	rm -rf $(OUT) .pytest_cache .ruff_cache build dist

@@ -28,10 +28,13 @@ class DcmFeedbackParams:
     Attributes:
         k_xi: DCM error gain [-]; must be > 1 for the DCM error to decay (rate ``omega (k_xi - 1)``).
         zmp_ff_gain: Gain of the reference ZMP velocity feed-forward [s].
+        enabled: False drops the ``k_xi`` term (``z_ctrl = z_plan + zmp_ff_gain z_ref'``, no feedback from the
+            measured DCM): the baseline of comparisons such as ``benchmarks/bench_push.py``.
     """
 
     k_xi: float = 2.0  # [-]
     zmp_ff_gain: float = 0.02  # [s]
+    enabled: bool = True
 
     def __post_init__(self) -> None:
         if not (isinstance(self.k_xi, int | float) and math.isfinite(self.k_xi) and self.k_xi > 1.0):
@@ -47,6 +50,13 @@ class DcmFeedbackParams:
             raise TactError(
                 f"zmp_ff_gain={self.zmp_ff_gain!r} [s] is not allowed: it must be a finite number >= 0"
             )
+        if not isinstance(self.enabled, bool):
+            raise TactError(f"enabled={self.enabled!r} is not allowed: it must be True or False")
+
+    @property
+    def gain(self) -> float:
+        """The DCM error gain in effect: ``k_xi``, or 0 when the feedback is off."""
+        return self.k_xi if self.enabled else 0.0
 
 
 class DcmFeedback:
@@ -68,7 +78,7 @@ class DcmFeedback:
         xi_meas: np.ndarray,
         xi_plan: np.ndarray,
     ) -> np.ndarray:
-        """``z_ctrl = z_plan + zmp_ff_gain * z_ref' + k_xi * (xi_meas - xi_plan)``.
+        """``z_ctrl = z_plan + zmp_ff_gain * z_ref' + k_xi * (xi_meas - xi_plan)`` (no k_xi term when off).
 
         Args:
             zmp_plan: Planned ZMP (2,) [m].
@@ -83,7 +93,7 @@ class DcmFeedback:
         return (
             np.asarray(zmp_plan, dtype=float)
             + p.zmp_ff_gain * np.asarray(zmp_ref_vel, dtype=float)
-            + p.k_xi * (np.asarray(xi_meas, dtype=float) - np.asarray(xi_plan, dtype=float))
+            + p.gain * (np.asarray(xi_meas, dtype=float) - np.asarray(xi_plan, dtype=float))
         )
 
 

@@ -315,8 +315,9 @@ class WalkingController:
         # DcmFeedback.control_zmp's formula on floats (the hot path).
         fb = self.dcm_feedback.params
         zpx, zpy = cpx + c2 * apx, cpy + c2 * apy
-        zcx = zpx + fb.zmp_ff_gain * (zrx1 - zrx) / dt + fb.k_xi * (xmx - xpx)
-        zcy = zpy + fb.zmp_ff_gain * (zry1 - zry) / dt + fb.k_xi * (xmy - xpy)
+        k_xi = fb.gain
+        zcx = zpx + fb.zmp_ff_gain * (zrx1 - zrx) / dt + k_xi * (xmx - xpx)
+        zcy = zpy + fb.zmp_ff_gain * (zry1 - zry) / dt + k_xi * (xmy - xpy)
 
         # Plan at t + dt; commanded CoM = plan + deviation flowed through the LIPM with z_ctrl - z_plan.
         (px, py), (vx, vy), _ = preview._advance(ref[1:])

@@ -78,3 +78,19 @@ def test_gain_one_or_less_would_not_stabilise():
             c, v = lipm_step(c, v, k * dcm(c, v, w), w, dt)
         e1 = np.linalg.norm(dcm(c, v, w))
         assert (e1 > 1.5 * e0) if grows else (e1 == pytest.approx(e0, rel=1e-9))
+
+
+def test_disabled_feedback_drops_only_the_dcm_term():
+    """``enabled=False``: plan + feed-forward, whatever the measured DCM (the push benchmark's baseline)."""
+    z_plan, z_vel = np.array([0.01, -0.02]), np.array([0.3, 0.1])
+    xi_plan, xi_meas = np.array([0.02, 0.0]), np.array([0.07, -0.04])
+    on = DcmFeedback(DcmFeedbackParams(k_xi=2.0, zmp_ff_gain=0.02))
+    off = DcmFeedback(DcmFeedbackParams(k_xi=2.0, zmp_ff_gain=0.02, enabled=False))
+    np.testing.assert_allclose(off.control_zmp(z_plan, z_vel, xi_meas, xi_plan), z_plan + 0.02 * z_vel)
+    np.testing.assert_allclose(
+        on.control_zmp(z_plan, z_vel, xi_meas, xi_plan) - off.control_zmp(z_plan, z_vel, xi_meas, xi_plan),
+        2.0 * (xi_meas - xi_plan),
+    )
+    assert off.params.gain == 0.0 and on.params.gain == 2.0
+    with pytest.raises(TactError, match="enabled"):
+        DcmFeedbackParams(enabled="no")
