@@ -76,8 +76,8 @@ def main() -> None:
     args = ap.parse_args()
     if not (args.max > 0 and args.resolution > 0):
         ap.error(f"--max {args.max} and --resolution {args.resolution} must be > 0 [N s]")
-    names = args.directions.split(",")
-    unknown = set(names) - set(DIRECTIONS)
+    chosen = args.directions.split(",")
+    unknown = set(chosen) - set(DIRECTIONS)
     if unknown:
         ap.error(f"unknown directions {sorted(unknown)}; valid: {', '.join(DIRECTIONS)}")
     env = KaleidoBoxEnv(task="reorient")
@@ -92,7 +92,7 @@ def main() -> None:
     def fmt(x: float | None) -> str:
         return "falls unpushed" if x is None else f"{x:.1f}"
 
-    for name in names:
+    for name in chosen:
         got = {
             dcm: largest_survived(env, DIRECTIONS[name], dcm, args.max, args.resolution)
             for dcm in (True, False)
