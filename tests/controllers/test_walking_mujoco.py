@@ -36,14 +36,22 @@ def env():
     e.close()
 
 
-def _reset_walking(env, **params):
-    """``env.reset``, then the controller replaced by one in the walking mode and settled as the env does."""
+def _reset_walking(env, facing_away: bool = False, **params):
+    """``env.reset``, then the controller replaced by one in the walking mode and settled as the env does.
+
+    ``facing_away``: the robot turned 180 deg about its pelvis, its back to the table (room to walk forward).
+    """
     env.reset(seed=0, options={"box_position": 0.2})
     m, d = env.model, env.data
     env.controller = WholeBodyController(
         m, robot_only_model(), WholeBodyControllerParams(**{**kbe.WALKING_MODE, **params}), skin=env.skin
     )
     mujoco.mj_resetDataKeyframe(m, d, m.key(names.KEYFRAME_STAND).id)
+    if facing_away:
+        quat = d.qpos[3:7].copy()
+        mujoco.mju_mulQuat(
+            d.qpos[3:7], np.array([0.0, 0.0, 0.0, 1.0]), quat
+        )  # 180 deg about z, then the stand
     d.qpos[m.jnt_qposadr[m.joint(names.BOX_JOINT).id] + 1] = 0.2
     mujoco.mj_forward(m, d)
     env.controller.reset(d)
@@ -148,10 +156,13 @@ def test_walking_mode_stands_30_s_with_the_rest_action(env):
 
 @pytest.mark.slow
 @pytest.mark.parametrize(
-    "command", [(-2.0, 0.0, 0.0), (0.0, 0.5, 0.0), (0.0, -0.5, 0.0), (0.0, 0.0, math.pi / 2)], ids=str
+    "command",
+    [(2.0, 0.0, 0.0), (-2.0, 0.0, 0.0), (0.0, 0.5, 0.0), (0.0, -0.5, 0.0), (0.0, 0.0, math.pi / 2)],
+    ids=str,
 )
 def test_walk_to_ends_standing_at_the_commanded_displacement(env, command):
-    c = _reset_walking(env)
+    """The issue's walks (2 m forward with the robot's back to the table in front of it), and back."""
+    c = _reset_walking(env, facing_away=command[0] > 0)
     p0, R0, yaw0 = _pelvis_pose(env)
     c.walk_to(*command)
     for _ in range(400):  # at most 40 s
