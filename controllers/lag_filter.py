@@ -57,7 +57,7 @@ def lag_alpha(tau: float, dt: float) -> float:
 class _Lag:
     """Base of the lags: the blend factor, computed once per step size (a 500 Hz loop asks for the same).
 
-    Subclasses set ``tau`` [s].
+    Subclasses set ``tau`` [s] and implement ``set_target`` and ``advance``; ``update`` is the two in one.
     """
 
     tau: float
@@ -69,6 +69,26 @@ class _Lag:
         if key != self._key:  # a bad tau or dt raises in lag_alpha, so it is never cached
             self._alpha_dt, self._key = lag_alpha(self.tau, dt), key
         return self._alpha_dt
+
+    def set_target(self, target: ArrayLike) -> None:  # implemented by each lag
+        raise NotImplementedError
+
+    def advance(self, dt: float) -> np.ndarray:  # implemented by each lag
+        raise NotImplementedError
+
+    def update(self, target: ArrayLike, dt: float) -> np.ndarray:
+        """Advance by ``dt`` towards ``target`` (held constant over the step): ``set_target`` + ``advance``.
+
+        Args:
+            target: target with the state's shape (rotations: (..., 3, 3)).
+            dt: step [s], >= 0.
+
+        Returns:
+            The new output (a copy).
+        """
+        self._alpha(dt)  # a bad dt raises before the target is changed
+        self.set_target(target)
+        return self.advance(dt)
 
 
 class FirstOrderLag(_Lag):
@@ -134,20 +154,6 @@ class FirstOrderLag(_Lag):
         else:
             self._x = self._x + alpha * (target - self._x)
         return self._x.copy()
-
-    def update(self, x_target: ArrayLike, dt: float) -> np.ndarray:
-        """Advance the filter by ``dt`` towards ``x_target`` (held constant over the step).
-
-        Args:
-            x_target: target with the state's shape.
-            dt: step [s], >= 0.
-
-        Returns:
-            The new output (a copy).
-        """
-        self._alpha(dt)  # a bad dt raises before the target is changed
-        self.set_target(x_target)
-        return self.advance(dt)
 
 
 class RotationLag(_Lag):
@@ -223,20 +229,6 @@ class RotationLag(_Lag):
                 mujoco.mju_quatIntegrate(q, v, alpha)  # q <- q exp(alpha v), normalised
                 mujoco.mju_quat2Mat(r, q)
         return self._R.copy()
-
-    def update(self, R_target: ArrayLike, dt: float) -> np.ndarray:
-        """Advance by ``dt`` towards ``R_target`` (..., 3, 3).
-
-        Args:
-            R_target: target rotations with the state's shape.
-            dt: step [s], >= 0.
-
-        Returns:
-            The new rotations (a copy).
-        """
-        self._alpha(dt)  # a bad dt raises before the target is changed
-        self.set_target(R_target)
-        return self.advance(dt)
 
 
 def _quaternions(flat: np.ndarray) -> np.ndarray:
