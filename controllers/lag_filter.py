@@ -215,13 +215,15 @@ class RotationLag(_Lag):
         if target is None:
             raise TactError("RotationLag.advance: no target; call set_target() or update() first")
         alpha = self._alpha(dt)
-        if self._R is None or alpha == 1.0:
+        if self._R is None:
             self._set(target)
         elif self._R.shape != target.shape:  # reset() changed the shape after set_target()
             raise TactError(
                 f"RotationLag: the target has shape {target.shape}, the state {self._R.shape}; "
                 "valid: the state's shape (reset to change it)"
             )
+        elif alpha == 1.0:
+            self._set(target)
         else:
             v = self._v
             for qt, (q, r) in zip(self._qt, self._rows, strict=True):

@@ -332,16 +332,15 @@ class LiftOperator(ScriptedOperator):
     """
 
     SKIN_RADIUS = 0.049
+    """Forearm capsule radius plus the taxel offset: the skin surface's distance from the forearm axis [m]."""
+
+    plan: LiftPlan | None
 
     def __init__(self, env, rng: np.random.Generator, squeeze: float = 1.0):
         super().__init__(env, rng)
         if not (math.isfinite(squeeze) and squeeze > 0.0):
             raise TactError(f"squeeze = {squeeze!r}; valid: a finite number > 0 (1: the fragile box's grip)")
         self.squeeze = float(squeeze)
-
-    """Forearm capsule radius plus the taxel offset: the skin surface's distance from the forearm axis [m]."""
-
-    plan: LiftPlan | None
 
     def reset(self) -> None:
         """Draw this episode's human variation."""
