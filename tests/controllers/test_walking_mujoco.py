@@ -47,11 +47,9 @@ def _reset_walking(env, facing_away: bool = False, **params):
         m, robot_only_model(), WholeBodyControllerParams(**{**kbe.WALKING_MODE, **params}), skin=env.skin
     )
     mujoco.mj_resetDataKeyframe(m, d, m.key(names.KEYFRAME_STAND).id)
-    if facing_away:
+    if facing_away:  # the stand orientation turned 180 deg about the world z axis
         quat = d.qpos[3:7].copy()
-        mujoco.mju_mulQuat(
-            d.qpos[3:7], np.array([0.0, 0.0, 0.0, 1.0]), quat
-        )  # 180 deg about z, then the stand
+        mujoco.mju_mulQuat(d.qpos[3:7], np.array([0.0, 0.0, 0.0, 1.0]), quat)
     d.qpos[m.jnt_qposadr[m.joint(names.BOX_JOINT).id] + 1] = 0.2
     mujoco.mj_forward(m, d)
     env.controller.reset(d)
