@@ -18,11 +18,11 @@ from lerobot_tact.controllers.whole_body_controller import (
 )
 from lerobot_tact.envs import names
 from lerobot_tact.envs.scene import (
-    BOX_MASS_RANGE,
     LIFT_BOX_WIDTHS,
     SIZE_SCALE_RANGE,
     TEXTURES,
     SceneOptions,
+    check_box_mass,
     compile_scene,
     robot_only_model,
 )
@@ -181,7 +181,8 @@ class KaleidoBoxEnv(gym.Env):
     ## Version history
     * v3 (``lift`` and ``carry``; ``reorient`` stays v1): MuJoCo's noslip solver runs in the lift scenes
       (``scene.LIFT_NOSLIP_ITERATIONS``): a squeezed box no longer creeps out of the grip under its weight.
-      New option ``box_mass`` (all versions' tasks). v2 is retired (git history up to commit 0e0c985).
+      New option ``box_mass`` (every task, ``reorient`` v1 included). v2 is retired (git history up to
+      commit 0e0c985).
     * v2 (``lift`` and ``carry``; ``reorient`` stays v1): the lift box's contacts have torsional friction
       (``scene.LIFT_BOX_CONDIM``: a squeezed box no longer pivots freely about point contacts); ``carry``
       runs the controller in its walking mode (in v1 the default, measured-base, mode fell within two steps
@@ -279,9 +280,7 @@ class KaleidoBoxEnv(gym.Env):
         s = opts.get("size_scale")
         if s is not None and not SIZE_SCALE_RANGE[0] - 1e-9 <= s <= SIZE_SCALE_RANGE[1] + 1e-9:
             raise TactError(f"size_scale {s} outside {SIZE_SCALE_RANGE}")
-        mass = opts.get("box_mass")
-        if mass is not None and not (np.isfinite(mass) and BOX_MASS_RANGE[0] <= mass <= BOX_MASS_RANGE[1]):
-            raise TactError(f"box_mass {mass} [kg] outside {list(BOX_MASS_RANGE)}")
+        check_box_mass(opts.get("box_mass"))
         tex = opts.get("texture")
         if tex is not None and tex not in TEXTURES:
             raise TactError(f"unknown texture {tex!r}; valid: {', '.join(TEXTURES)}")

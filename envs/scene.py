@@ -8,6 +8,7 @@ from __future__ import annotations
 import dataclasses
 import functools
 import importlib.resources
+import math
 
 import mujoco
 import numpy as np
@@ -51,6 +52,13 @@ LIFT_BOX_MASS = 0.4
 
 BOX_MASS_RANGE = (0.05, 3.0)
 """Allowed box masses [kg] (``SceneOptions.box_mass``; the defaults are the task boxes' own)."""
+
+
+def check_box_mass(mass: float | None) -> None:
+    """Raise ``TactError`` unless ``mass`` is None (the task box's own) or a number in ``BOX_MASS_RANGE``."""
+    if mass is not None and not (math.isfinite(mass) and BOX_MASS_RANGE[0] <= mass <= BOX_MASS_RANGE[1]):
+        raise TactError(f"box_mass {mass} [kg] outside {list(BOX_MASS_RANGE)}")
+
 
 LIFT_BOX_CONDIM = 4
 """Lift box contact dimensionality: 4 adds torsional friction about the normal (coefficient 0.02 m).
@@ -122,8 +130,7 @@ class SceneOptions:
             raise TactError(f"size_scale {self.size_scale} outside the allowed range [{lo}, {hi}]")
         if not 0.15 <= self.box_width <= 0.50:
             raise TactError(f"box_width {self.box_width} [m] outside [0.15, 0.50]")
-        if self.box_mass is not None and not BOX_MASS_RANGE[0] <= self.box_mass <= BOX_MASS_RANGE[1]:
-            raise TactError(f"box_mass {self.box_mass} [kg] outside {list(BOX_MASS_RANGE)}")
+        check_box_mass(self.box_mass)
 
     @property
     def box_size(self) -> tuple[float, float, float]:
