@@ -1,22 +1,24 @@
-"""Cost of one env step (0.1 s = 50 ticks at 500 Hz): steps per second, real-time factor and the split.
+"""Cost of one env step (0.1 s of physics at 500 Hz): steps per second, real-time factor and the split.
 
 The env is stepped with the scripted reorientation operator at p = 0 (arms reaching, box contacts, admittance
-active), skin and head camera on, so the numbers are those of a recording or an evaluation. Each round runs
-the same seeded episode twice per IK backend:
+active), skin and head camera on, so the numbers are those of a recording or an evaluation. Configurations:
+the paper's controller rate (500 Hz: one tick per physics step) with each IK backend, and the lower
+``control_hz`` rates with the fast IK (each tick's targets held over 500 / ``control_hz`` physics steps). Each
+round runs the same seeded episode twice per configuration:
 
 1. instrumented: the loop of ``KaleidoBoxEnv.step`` with ``controller.tick`` (and the IK solve inside it) and
-   ``mj_step`` timed per tick, then the skin readout and the head camera render of the observation timed
+   each ``mj_step`` timed, then the skin readout and the head camera render of the observation timed
    separately;
 2. plain: ``env.step`` itself, timed per step.
 
 The split is: controller, physics (``mj_step`` of the same scene and states: the bare physics), skin, render,
 and the rest of ``env.step`` (Python: action checks, task evaluation, info) as the plain step minus the
 instrumented parts. Real-time factor = 0.1 s / step time; for the bare physics, 0.1 s / (50 ``mj_step``).
-Backends run in alternating rounds on the same machine so noise hits both alike; the ratios printed are
-measured side by side.
+Configurations run in rotating order, round after round, on the same machine so noise hits all alike; the
+ratios printed are measured side by side.
 
-    python benchmarks/bench_env.py              # 3 rounds x 30 steps per backend
-    python benchmarks/bench_env.py --rounds 5 --steps 45
+    python benchmarks/bench_env.py              # 3 rounds x 30 steps per configuration
+    python benchmarks/bench_env.py --rounds 5 --steps 45 --rates 500,100
 """
 
 from __future__ import annotations
@@ -31,24 +33,31 @@ import numpy as np
 
 import lerobot_tact  # noqa: F401
 from lerobot_tact.envs import names
+from lerobot_tact.envs.timing import check_control_hz
 from lerobot_tact.teleop.scripted import ReorientOperator
 
-TICKS = 50
 STEP_S = 0.1
+PHYSICS_STEPS = 50  # per env step
 
 
-def _episode(backend: str, seed: int):
-    env = gym.make("lerobot_tact/KaleidoBoxReorient-v1", ik_backend=backend, max_episode_steps=10_000)
+def _episode(backend: str, control_hz: int, seed: int):
+    env = gym.make(
+        "lerobot_tact/KaleidoBoxReorient-v1",
+        ik_backend=backend,
+        control_hz=control_hz,
+        max_episode_steps=10_000,
+    )
     env.reset(seed=seed, options={"box_position": 0.0})
     op = ReorientOperator(env.unwrapped, np.random.default_rng(seed))
     op.reset()
     return env, op
 
 
-def run(backend: str, steps: int, seed: int = 0) -> dict[str, float]:
-    """Per-step costs [ms] of one backend: controller, physics, skin, render, rest, and the plain step."""
-    env, op = _episode(backend, seed)
+def run(backend: str, control_hz: int, steps: int, seed: int = 0) -> dict[str, float]:
+    """Per-step costs [ms] of one configuration: controller, physics, skin, render, rest, the plain step."""
+    env, op = _episode(backend, control_hz, seed)
     base = env.unwrapped
+    ticks, per_tick = control_hz // 10, PHYSICS_STEPS * 10 // control_hz
     m, d, ctrl = base.model, base.data, base.controller
     t_ctrl = t_phys = t_skin = t_render = 0.0
     t_ik = [0.0]
@@ -63,11 +72,12 @@ def run(backend: str, steps: int, seed: int = 0) -> dict[str, float]:
     ctrl.ik.solve = timed_solve
     for k in range(steps):
         ctrl.set_action(op.act(STEP_S * k))
-        for _ in range(TICKS):
+        for _ in range(ticks):
             t0 = time.perf_counter()
             d.ctrl[:] = ctrl.tick(d)
             t1 = time.perf_counter()
-            mujoco.mj_step(m, d)
+            for _ in range(per_tick):
+                mujoco.mj_step(m, d)
             t2 = time.perf_counter()
             t_ctrl += t1 - t0
             t_phys += t2 - t1
@@ -84,7 +94,7 @@ def run(backend: str, steps: int, seed: int = 0) -> dict[str, float]:
             t_ctrl = t_phys = t_skin = t_render = t_ik[0] = 0.0
     env.close()
 
-    env, op = _episode(backend, seed)  # the same episode through env.step itself
+    env, op = _episode(backend, control_hz, seed)  # the same episode through env.step itself
     t_step = 0.0
     for k in range(steps):
         action = op.act(STEP_S * k)
@@ -110,37 +120,49 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--rounds", type=int, default=3)
     ap.add_argument("--steps", type=int, default=30)
+    ap.add_argument("--rates", default="500,100,50", help="control_hz values; the first is the reference")
     args = ap.parse_args()
     if args.steps < 2:
         ap.error(f"--steps {args.steps}: at least 2 (the first step is not timed)")
-    res: dict[str, list[dict]] = {"fast": [], "mink": []}
+    rates = [check_control_hz(int(r)) for r in args.rates.split(",")]
+    ref = ("fast", rates[0])
+    configs = [ref, ("mink", rates[0])] + [("fast", r) for r in rates[1:]]
+    res: dict[tuple, list[dict]] = {c: [] for c in configs}
     for r in range(args.rounds):
-        for b in ("fast", "mink") if r % 2 == 0 else ("mink", "fast"):
-            res[b].append(run(b, args.steps))
-    med = {b: {k: statistics.median(x[k] for x in v) for k in v[0]} for b, v in res.items()}
-    print(f"median of {args.rounds} rounds x {args.steps} steps; per env step (0.1 s, {TICKS} ticks) [ms]:")
+        for c in configs[r % len(configs) :] + configs[: r % len(configs)]:
+            res[c].append(run(*c, args.steps))
+    med = {c: {k: statistics.median(x[k] for x in v) for k in v[0]} for c, v in res.items()}
+    print(f"median of {args.rounds} rounds x {args.steps} steps; per env step (0.1 s) [ms]:")
     cols = ("controller", "physics", "skin", "render", "rest", "step")
-    print(f"{'backend':8}" + "".join(f" {c:>10}" for c in cols) + f" {'steps/s':>8} {'x real':>7}")
-    for b, x in med.items():
+    print(f"{'IK':5} {'Hz':>4}" + "".join(f" {c:>10}" for c in cols) + f" {'steps/s':>8} {'x real':>7}")
+    for (b, hz), x in med.items():
         print(
-            f"{b:8}"
+            f"{b:5} {hz:4d}"
             + "".join(f" {x[c]:10.2f}" for c in cols)
             + f" {1e3 / x['step']:8.1f} {STEP_S * 1e3 / x['step']:7.2f}"
         )
-    f, k = med["fast"], med["mink"]
+    f, k = med[ref], med[("mink", rates[0])]
+    ticks = rates[0] // 10
     print(
-        f"per tick (fast): controller {1e3 * f['controller'] / TICKS:.0f} us (of which IK solve"
-        f" {1e3 * f['ik'] / TICKS:.0f} us), mj_step {1e3 * f['physics'] / TICKS:.0f} us,"
-        f" controller/physics {f['controller'] / f['physics']:.1f}"
+        f"per tick (fast, {rates[0]} Hz): controller {1e3 * f['controller'] / ticks:.0f} us"
+        f" (of which IK solve {1e3 * f['ik'] / ticks:.0f} us),"
+        f" mj_step {1e3 * f['physics'] / PHYSICS_STEPS:.0f} us"
     )
     print(
-        f"bare physics of the same scene: {STEP_S * 1e3 / f['physics']:.1f}x real time; env step (fast):"
-        f" {STEP_S * 1e3 / f['step']:.2f}x real time ({f['step'] / f['physics']:.1f}x the bare physics)"
+        f"bare physics of the same scene: {STEP_S * 1e3 / f['physics']:.1f}x real time; env step (fast,"
+        f" {rates[0]} Hz): {STEP_S * 1e3 / f['step']:.2f}x real time ({f['step'] / f['physics']:.1f}x the"
+        " bare physics)"
     )
     print(
-        f"controller speed-up fast vs mink: {k['controller'] / f['controller']:.2f}x"
-        " (same machine, alternating rounds)"
+        f"controller speed-up fast vs mink at {rates[0]} Hz: {k['controller'] / f['controller']:.2f}x"
+        " (same machine, rotating rounds)"
     )
+    for hz in rates[1:]:
+        x = med[("fast", hz)]
+        print(
+            f"fast IK at {hz} Hz vs {rates[0]} Hz: controller {f['controller'] / x['controller']:.2f}x less,"
+            f" env step {f['step'] / x['step']:.2f}x faster ({STEP_S * 1e3 / x['step']:.2f}x real time)"
+        )
 
 
 if __name__ == "__main__":

@@ -11,6 +11,7 @@ from lerobot.configs import FeatureType, PolicyFeature
 from lerobot.envs.configs import EnvConfig
 
 from lerobot_tact.envs.registration import GYM_TASKS, NAMESPACE, register_envs
+from lerobot_tact.envs.timing import check_control_hz
 from lerobot_tact.errors import TactError
 from lerobot_tact.features import (
     ACTION,
@@ -52,6 +53,7 @@ class KaleidoBoxEnvConfig(EnvConfig):
     render_width: int = 320  # video frame width [px]
     render_height: int = 240  # video frame height [px]
     ik_backend: str = "fast"  # whole-body IK: fast (mink's QP from MuJoCo Jacobians) or mink
+    control_hz: int = 500  # whole-body controller rate [Hz]: 500 (the paper's), 250, 100 or 50 (faster)
     features: dict[str, PolicyFeature] = field(default_factory=dict)
     features_map: dict[str, str] = field(
         default_factory=lambda: {
@@ -68,6 +70,7 @@ class KaleidoBoxEnvConfig(EnvConfig):
             raise TactError(f"unknown kaleido_box task {self.task!r}; valid: {', '.join(GYM_TASKS)}")
         if self.tactile_mode not in TACTILE_MODES:
             raise TactError(f"unknown tactile_mode {self.tactile_mode!r}; valid: {', '.join(TACTILE_MODES)}")
+        check_control_hz(self.control_hz)
         self.task = name
         self.features[ACTION] = PolicyFeature(type=FeatureType.ACTION, shape=(ACTION_DIM,))
         self.features[ENV_STATE_KEY] = PolicyFeature(type=FeatureType.STATE, shape=(STATE_DIM,))
@@ -104,5 +107,6 @@ class KaleidoBoxEnvConfig(EnvConfig):
             "admittance": self.admittance,
             "calibration": self.calibration,
             "ik_backend": self.ik_backend,
+            "control_hz": self.control_hz,
             "max_episode_steps": self.episode_length,
         }

@@ -29,6 +29,12 @@ from lerobot_tact.envs.scene import (
 from lerobot_tact.envs.skin import Skin
 from lerobot_tact.envs.skin_layout import default_skin_layout
 from lerobot_tact.envs.tasks import LiftTask, ReorientTask, TaskStatus
+from lerobot_tact.envs.timing import (
+    DEFAULT_CONTROL_HZ,
+    ENV_DT,
+    PHYSICS_DT,
+    check_control_hz,
+)
 from lerobot_tact.errors import TactError
 from lerobot_tact.features import (
     ACT_L_WRIST_ROT6D,
@@ -45,13 +51,8 @@ from lerobot_tact.features import (
     tactile_dim,
 )
 
-CONTROL_DT = 0.002
-"""Whole-body controller and physics period [s] (500 Hz)."""
-
-ENV_DT = 0.1
-"""Env step [s] (10 Hz policy)."""
-
-TICKS_PER_STEP = round(ENV_DT / CONTROL_DT)
+CONTROL_DT = 1.0 / DEFAULT_CONTROL_HZ
+"""Whole-body controller period at the default ``control_hz`` [s] (500 Hz: one tick per physics step)."""
 
 SETTLE_TIME = 0.3
 """Controller-only time after reset before the first observation [s], so the robot starts balanced."""
@@ -120,7 +121,8 @@ class KaleidoBoxEnv(gym.Env):
     A life-size humanoid stands at a table with a box on it (TACT, Murooka et al., RA-L 2025). The policy
     commands *human* arm poses, as a teleoperator's trackers would; inside ``step`` the whole-body controller
     retargets them to the robot, applies tactile admittance, balances (LIPM preview control with DCM feedback
-    and foot damping) and solves mink IK at 500 Hz, and MuJoCo simulates 0.1 s (50 ticks of 2 ms).
+    and foot damping) and solves mink IK at 500 Hz (``control_hz``), and MuJoCo simulates 0.1 s (50 steps of
+    2 ms).
 
     Tasks (``task``):
 
@@ -177,12 +179,14 @@ class KaleidoBoxEnv(gym.Env):
     | ``ik_backend`` | ``"fast"`` | ``fast`` (mink's QP from MuJoCo Jacobians, ~3x faster) or ``mink`` |
     | ``walking_mode`` | None: on for ``carry`` | walking mode (``WALKING_MODE``): IK with its own |
     | | | floating base, leg torque feedforward; off: IK re-seeded with the measured pelvis |
+    | ``control_hz`` | 500 | whole-body controller rate [Hz]: 500 (the paper's), 250, 100 or 50; the |
+    | | | physics stays at 500 Hz, each tick's joint targets are held until the next |
 
     ## Version history
     * v3 (``lift`` and ``carry``; ``reorient`` stays v1): MuJoCo's noslip solver runs in the lift scenes
       (``scene.LIFT_NOSLIP_ITERATIONS``): a squeezed box no longer creeps out of the grip under its weight.
       New option ``box_mass`` (every task, ``reorient`` v1 included). v2 is retired (git history up to
-      commit 0e0c985).
+      commit 0e0c985). Later, without a version change (the default is unchanged): ``control_hz``.
     * v2 (``lift`` and ``carry``; ``reorient`` stays v1): the lift box's contacts have torsional friction
       (``scene.LIFT_BOX_CONDIM``: a squeezed box no longer pivots freely about point contacts); ``carry``
       runs the controller in its walking mode (in v1 the default, measured-base, mode fell within two steps
@@ -213,7 +217,9 @@ class KaleidoBoxEnv(gym.Env):
         render_size: tuple[int, int] = (240, 320),
         ik_backend: str = "fast",
         walking_mode: bool | None = None,
+        control_hz: int = DEFAULT_CONTROL_HZ,
     ):
+        control_hz = check_control_hz(control_hz)
         if ik_backend not in IK_BACKENDS:
             raise TactError(f"unknown ik_backend {ik_backend!r}; valid: {', '.join(IK_BACKENDS)}")
         if task not in TASK_NAMES:
@@ -227,6 +233,9 @@ class KaleidoBoxEnv(gym.Env):
         self.task_name = task
         self.ik_backend = ik_backend
         self.walking_mode = task == "carry" if walking_mode is None else bool(walking_mode)
+        self.control_hz = control_hz
+        self._physics_per_tick = round(1.0 / (self.control_hz * PHYSICS_DT))
+        self._ticks_per_step = round(ENV_DT * self.control_hz)
         self.render_mode = render_mode
         self.tactile_mode = tactile_mode
         self.image_size = tuple(int(v) for v in image_size)
@@ -317,6 +326,7 @@ class KaleidoBoxEnv(gym.Env):
             self._load_scene(scene)
         params = WholeBodyControllerParams(
             admittance=AdmittanceParams(enabled=bool(opts["admittance"])),
+            dt=1.0 / self.control_hz,
             ik_backend=self.ik_backend,
             **(WALKING_MODE if self.walking_mode else {}),
         )
@@ -329,9 +339,10 @@ class KaleidoBoxEnv(gym.Env):
         d.qpos[box_adr + 1] = opts["box_position"]
         mujoco.mj_forward(m, d)
         self.controller.reset(d)
-        for _ in range(round(SETTLE_TIME / CONTROL_DT)):
+        for _ in range(round(SETTLE_TIME * self.control_hz)):
             d.ctrl[:] = self.controller.tick(d)
-            mujoco.mj_step(m, d)
+            for _ in range(self._physics_per_tick):
+                mujoco.mj_step(m, d)
         self.task.reset()
         self._walk_started = False
         self.episode_options = {k: v for k, v in opts.items() if k != "calibration"}
@@ -342,7 +353,7 @@ class KaleidoBoxEnv(gym.Env):
         return obs, info
 
     def step(self, action):
-        """Apply human arm poses for 0.1 s (50 controller ticks at 500 Hz)."""
+        """Apply human arm poses for 0.1 s (``control_hz / 10`` controller ticks: 50 at 500 Hz)."""
         if self.controller is None:
             raise TactError("call reset() before step()")
         a = np.asarray(action, dtype=np.float64)
@@ -365,9 +376,10 @@ class KaleidoBoxEnv(gym.Env):
         self.controller.set_action(clipped)
         m, d = self.model, self.data
         unstable = False
-        for _ in range(TICKS_PER_STEP):
+        for _ in range(self._ticks_per_step):
             d.ctrl[:] = self.controller.tick(d)
-            mujoco.mj_step(m, d)
+            for _ in range(self._physics_per_tick):
+                mujoco.mj_step(m, d)
             # MuJoCo checks qpos, qvel and qacc inside mj_step and, on a NaN or a huge value, warns and
             # resets the data to qpos0 (which is finite): the warning counters are what tells.
             if any(w.number for w in self._divergence_counters):
@@ -443,6 +455,8 @@ class KaleidoBoxEnv(gym.Env):
         self.close()
         self._scene = scene
         self.model = _cached_scene(scene)
+        if self.model.opt.timestep != PHYSICS_DT:  # the tick and step counts are built on it
+            raise TactError(f"the scene's timestep is {self.model.opt.timestep} s, expected {PHYSICS_DT} s")
         self.data = mujoco.MjData(self.model)
         # Live views of the divergence warning counters (indexing data.warning each tick costs 6 us).
         self._divergence_counters = [self.data.warning[w] for w in _DIVERGENCE_WARNINGS]

@@ -4,6 +4,7 @@
     python examples/operator_sweep.py --seeds 0,1,2 --out outputs/operator_sweep.json
     python examples/operator_sweep.py --task lift        # p = -0.04..0.04 step 0.02 x the paper's 3 widths
     python examples/operator_sweep.py --task carry --seeds 0
+    python examples/operator_sweep.py --task carry --seeds 0 --control-hz 100   # controller at 100 Hz
 
 Prints one line per position (and width) and the totals at the study's training positions and over all; with
 ``--out`` also writes every episode's outcome as JSON.
@@ -35,11 +36,12 @@ def main() -> None:
     ap.add_argument("--task", default="reorient", choices=sorted(TASKS))
     ap.add_argument("--seeds", default="0,1", help="operator seeds per position")
     ap.add_argument("--out", default=None, help="JSON file for the per-episode outcomes")
+    ap.add_argument("--control-hz", type=int, default=500, help="whole-body controller rate [Hz]")
     args = ap.parse_args()
     gym_id, operator_cls, positions, train_positions, widths, steps = TASKS[args.task]
     widths = widths or tuple(sorted(LIFT_BOX_WIDTHS.values()))
     seeds = [int(s) for s in args.seeds.split(",")]
-    env = gym.make(f"lerobot_tact/{gym_id}", max_episode_steps=steps)
+    env = gym.make(f"lerobot_tact/{gym_id}", max_episode_steps=steps, control_hz=args.control_hz)
     rows = []
     for w in widths:
         for p in positions:

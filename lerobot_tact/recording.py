@@ -176,6 +176,7 @@ def record(
 
     import lerobot_tact  # noqa: F401  (gym ids)
     from lerobot_tact.envs.registration import GYM_TASKS, gym_id
+    from lerobot_tact.envs.timing import DEFAULT_CONTROL_HZ
     from lerobot_tact.teleop.scripted import LiftOperator, ReorientOperator
 
     name = task.split("/", 1)[-1]
@@ -200,6 +201,14 @@ def record(
     root_path = pathlib.Path(root) if root else HF_LEROBOT_HOME / repo_id
     env = gym.make(gym_id(task), tactile_mode=tactile_mode, max_episode_steps=max_steps, **(env_kwargs or {}))
     base = env.unwrapped
+    # One controller rate per dataset (episodes recorded before control_hz existed ran at the default).
+    rates = {e.get("control_hz", DEFAULT_CONTROL_HZ) for e in read_episode_meta(root_path)}
+    if rates - {base.control_hz}:
+        env.close()
+        raise TactError(
+            f"the dataset at {root_path} was recorded with control_hz {sorted(rates)} [Hz]; this recording"
+            f" runs at {base.control_hz} Hz: pass the same control_hz or another root"
+        )
     features = dataset_features(tactile_mode, obs_shape(base), video)
     ds = open_dataset(repo_id, root_path, features, base.layout, video)
     done = read_episode_meta(root_path)
@@ -253,6 +262,7 @@ def record(
                         "placed_position": placed,
                         **{k2: v for k2, v in base.episode_options.items() if k2 != "box_position"},
                         "operator_seed": op_seed,
+                        "control_hz": base.control_hz,
                         "steps": len(frames),
                         "success": ok,
                         "failure_reason": info.get("failure_reason", ""),

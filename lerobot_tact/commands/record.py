@@ -38,6 +38,12 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
         default=0.0,
         help="place each box up to this far [m] from its position, uniformly (a human placing it); default 0",
     )
+    p.add_argument(
+        "--control-hz",
+        type=int,
+        default=500,
+        help="whole-body controller rate [Hz]: 500 (the paper's), 250, 100 or 50 (faster to record)",
+    )
     p.add_argument("--no-video", action="store_true", help="store the head camera as images, not video")
     p.add_argument("--push-to-hub", action="store_true", help="push with LeRobot's push_to_hub when done")
     return p
@@ -60,6 +66,7 @@ def run(args) -> int:
         tactile_mode=args.tactile_mode,
         box_widths=args.box_widths,
         position_jitter=args.position_jitter,
+        env_kwargs={"control_hz": args.control_hz},
     )
     print(
         f"kept {s.kept}, rejected {s.rejected}, operator success {100 * s.success_rate:.0f}% "

@@ -232,3 +232,64 @@ def test_noslip_runs_in_the_lift_scenes_only(task, noslip):
     e.reset(seed=0)
     assert e.model.opt.noslip_iterations == noslip
     e.close()
+
+
+def test_control_hz_ticks_the_controller_that_often_over_the_same_physics():
+    """At 100 Hz the controller ticks 10 times per 0.1 s step, each tick's targets held over 5 physics steps:
+    the sim time and the controller's clock advance as at 500 Hz; the motion is close but not the same."""
+    runs = {}
+    for hz in (500, 100):
+        e = KaleidoBoxEnv(control_hz=hz)
+        e.reset(seed=0, options={"box_position": 0.0})
+        assert e.controller.params.dt == pytest.approx(1.0 / hz)
+        tick_times, tick = [], e.controller.tick
+
+        def counted(d, tick=tick, tick_times=tick_times):
+            tick_times.append(d.time)
+            return tick(d)
+
+        e.controller.tick = counted
+        t0 = e.data.time
+        for _ in range(3):
+            _, _, _, _, info = e.step(e.rest_action)
+        runs[hz] = (np.array(tick_times), e.data.time - t0, info["ctrl_t"], e.data.qpos.copy())
+        e.close()
+    (ticks_500, dt_500, ct_500, q_500), (ticks_100, dt_100, ct_100, q_100) = runs[500], runs[100]
+    assert len(ticks_500) == 150 and len(ticks_100) == 30
+    np.testing.assert_allclose(np.diff(ticks_100), 0.01, atol=1e-9)
+    assert dt_100 == pytest.approx(dt_500) == pytest.approx(0.3)
+    assert ct_100 == pytest.approx(ct_500)
+    assert not np.array_equal(q_100, q_500)
+    assert np.linalg.norm(q_100[:3] - q_500[:3]) < 5e-3  # the pelvis: both stand still
+
+
+@pytest.mark.parametrize("bad", [300, 100.5, True, "100", None])
+def test_a_bad_control_hz_is_rejected_naming_the_allowed_rates(bad):
+    with pytest.raises(TactError, match=r"control_hz .* is not allowed; valid: 500, 250, 100, 50 \[Hz\]"):
+        KaleidoBoxEnv(control_hz=bad)
+    with pytest.raises(TactError, match=r"control_hz .* is not allowed; valid: 500, 250, 100, 50 \[Hz\]"):
+        KaleidoBoxEnvConfig(control_hz=bad)
+
+
+def test_the_env_config_passes_control_hz_to_the_env():
+    cfg = KaleidoBoxEnvConfig(control_hz=250)
+    e = gym.make(cfg.gym_id, **cfg.gym_kwargs)
+    assert e.unwrapped.control_hz == 250
+    e.close()
+    assert KaleidoBoxEnvConfig().gym_kwargs["control_hz"] == 500  # the paper's rate by default
+
+
+@pytest.mark.parametrize("task", ["reorient", "carry"])
+def test_the_scripted_operators_succeed_at_the_lowest_control_rate(task):
+    """Reorienting and carrying a box 1 m with the controller at 50 Hz (the physics still at 500 Hz)."""
+    from lerobot_tact.envs.timing import CONTROL_RATES
+    from lerobot_tact.teleop.scripted import LiftOperator, ReorientOperator, run_episode
+
+    e = KaleidoBoxEnv(task=task, control_hz=min(CONTROL_RATES))
+    op = (ReorientOperator if task == "reorient" else LiftOperator)(e, np.random.default_rng(0))
+    options = {"box_position": 0.0} | ({"box_width": 0.27} if task == "carry" else {})
+    _, info = run_episode(e, op, 0, options, 300)
+    assert info["is_success"], info.get("failure_reason")
+    if task == "carry":
+        assert e.data.body("pelvis").xpos[0] < -0.9  # walked the 1 m back
+    e.close()

@@ -150,3 +150,27 @@ def test_position_jitter_places_each_box_near_its_nominal_position(tmp_path):
 def test_bad_position_jitter_is_refused(tmp_path, jitter):
     with pytest.raises(TactError, match="position_jitter"):
         record("KaleidoBoxReorient-v1", [0.0], 1, "local/x", str(tmp_path), position_jitter=jitter)
+
+
+def test_each_episode_records_its_control_rate_and_a_dataset_keeps_one(recorded, tmp_path):
+    """The metadata says at which controller rate a demonstration ran; resuming at another rate is refused."""
+    root, _ = recorded
+    meta = [json.loads(line) for line in (root / "meta" / EPISODES_META).read_text().splitlines()]
+    assert {m["control_hz"] for m in meta} == {500}
+    kw = dict(keep_failures=True, max_steps=2, video=False, progress=False)
+    record(
+        "KaleidoBoxReorient-v1",
+        [0.0],
+        1,
+        "local/test_hz",
+        str(tmp_path / "a"),
+        **kw,
+        env_kwargs={"control_hz": 100},
+    )
+    line = (tmp_path / "a" / "meta" / EPISODES_META).read_text().splitlines()[0]
+    assert json.loads(line)["control_hz"] == 100
+    with pytest.raises(
+        TactError, match=r"recorded with control_hz \[100\] \[Hz\]; this recording runs at 500 Hz"
+    ):
+        record("KaleidoBoxReorient-v1", [0.0], 2, "local/test_hz", str(tmp_path / "a"), **kw)
+    assert len((tmp_path / "a" / "meta" / EPISODES_META).read_text().splitlines()) == 1  # nothing lost
