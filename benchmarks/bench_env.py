@@ -160,7 +160,8 @@ def main() -> None:
     for hz in rates[1:]:
         x = med[("fast", hz)]
         print(
-            f"fast IK at {hz} Hz vs {rates[0]} Hz: controller {f['controller'] / x['controller']:.2f}x less,"
+            f"fast IK at {hz} Hz vs {rates[0]} Hz: controller"
+            f" {f['controller'] / x['controller']:.2f}x cheaper,"
             f" env step {f['step'] / x['step']:.2f}x faster ({STEP_S * 1e3 / x['step']:.2f}x real time)"
         )
 

@@ -11,6 +11,7 @@ with no term in the measured DCM; everything else (preview control, foot damping
 
     MUJOCO_GL=egl .venv/bin/python benchmarks/bench_push.py
     MUJOCO_GL=egl .venv/bin/python benchmarks/bench_push.py --max 60 --resolution 0.5
+    MUJOCO_GL=egl .venv/bin/python benchmarks/bench_push.py --control-hz 100   # the controller at 100 Hz
 """
 
 from __future__ import annotations
@@ -73,6 +74,7 @@ def main() -> None:
     ap.add_argument("--max", type=float, default=60.0, help="largest impulse tried [N s]")
     ap.add_argument("--resolution", type=float, default=1.0, help="bisection resolution [N s]")
     ap.add_argument("--directions", default="forward,backward,sideways")
+    ap.add_argument("--control-hz", type=int, default=500, help="whole-body controller rate [Hz]")
     args = ap.parse_args()
     if not (args.max > 0 and args.resolution > 0):
         ap.error(f"--max {args.max} and --resolution {args.resolution} must be > 0 [N s]")
@@ -80,13 +82,16 @@ def main() -> None:
     unknown = set(chosen) - set(DIRECTIONS)
     if unknown:
         ap.error(f"unknown directions {sorted(unknown)}; valid: {', '.join(DIRECTIONS)}")
-    env = KaleidoBoxEnv(task="reorient")
+    env = KaleidoBoxEnv(task="reorient", control_hz=args.control_hz)
     env.reset(seed=0)
     table = env.model.body(names.TABLE_BODY).id
     geoms = env.model.geom_bodyid == table
     env.model.geom_contype[geoms] = env.model.geom_conaffinity[geoms] = 0  # this process's model only
     t0 = time.perf_counter()
-    print(f"largest survived 0.2 s push on the pelvis [N s], bisection to {args.resolution} N s:")
+    print(
+        f"largest survived 0.2 s push on the pelvis [N s], bisection to {args.resolution} N s,"
+        f" controller at {env.control_hz} Hz:"
+    )
     print(f"{'direction':10} {'with DCM':>9} {'without':>16}")
 
     def fmt(x: float | None) -> str:
