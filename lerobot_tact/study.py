@@ -33,6 +33,7 @@ from collections.abc import Iterable
 from itertools import pairwise
 
 from lerobot_tact.envs.scene import LIFT_BOX_WIDTHS
+from lerobot_tact.envs.timing import DEFAULT_CONTROL_HZ, check_control_hz
 from lerobot_tact.errors import TactError
 from lerobot_tact.training import (
     IMAGENET_BACKBONE,
@@ -138,6 +139,8 @@ class Preset:
         train_widths: lift only: box widths [m] cycled over each position's demonstrations.
         train_position_jitter: each demonstration's box is placed up to this far [m] from its nominal
             training position (uniform), as a human placing it by hand would; 0: exactly at the position.
+        control_hz: the env's whole-body controller rate [Hz] for the recording and the evaluation (500, the
+            paper's, by default; see ``KaleidoBoxEnv``).
     """
 
     name: str
@@ -157,8 +160,10 @@ class Preset:
     task: str = "reorient"
     train_widths: tuple[float, ...] | None = None
     train_position_jitter: float = 0.0
+    control_hz: int = DEFAULT_CONTROL_HZ
 
     def __post_init__(self):
+        check_control_hz(self.control_hz)
         if self.task not in STUDY_TASKS:
             raise TactError(f"unknown study task {self.task!r}; valid: {', '.join(STUDY_TASKS)}")
         bad = [p for p in self.policies if p not in POLICIES]
@@ -329,6 +334,7 @@ class Study:
             seed=0,
             box_widths=list(widths) if widths else None,
             position_jitter=self.preset.train_position_jitter,
+            env_kwargs={"control_hz": self.preset.control_hz},
         )
         self.log(f"[record] {s.kept} new demonstrations ({s.rejected} rejected) in {s.seconds:.0f} s")
 
@@ -428,9 +434,9 @@ class Study:
         for t in todo:
             cond = CONDITIONS[t["condition"]]
             ckpt = self.checkpoint(run_name(t["policy"], cond.data_fraction))
-            work.append(
-                (str(ckpt), self.env_task, t, cond.options, self.preset.max_episode_steps, self.preset.name)
-            )
+            p = self.preset
+            job = (str(ckpt), self.env_task, t, cond.options, p.max_episode_steps, p.name, p.control_hz)
+            work.append(job)
         self.trials_path.parent.mkdir(parents=True, exist_ok=True)
         _drop_torn_tail(self.trials_path)
         t0 = time.perf_counter()
@@ -465,11 +471,24 @@ class Study:
             raise TactError(f"unknown stages {bad}; valid: {', '.join(STAGES)}")
         if "train" in stages and self.preset.pretrained_backbone and self._runs_to_train():
             ensure_backbone_weights()  # offline: fail before the recording, not after it
+        self._check_control_rate()
         self.out.mkdir(parents=True, exist_ok=True)
         (self.out / "preset.json").write_text(json.dumps(dataclasses.asdict(self.preset), indent=1))
         for s in STAGES:
             if s in stages:
                 getattr(self, {"eval": "evaluate"}.get(s, s))()
+
+    def _check_control_rate(self) -> None:
+        """One controller rate per output folder: demos, policies and trials of another rate do not mix."""
+        path = self.out / "preset.json"
+        if not path.is_file():
+            return
+        before = json.loads(path.read_text()).get("control_hz", DEFAULT_CONTROL_HZ)  # older runs: 500 Hz
+        if before != self.preset.control_hz:
+            raise TactError(
+                f"{self.out} holds a study run with control_hz {before} [Hz], not {self.preset.control_hz}:"
+                " use the same rate or another output folder"
+            )
 
 
 STAGES = ("record", "train", "eval", "report")
@@ -530,7 +549,7 @@ def markdown(preset: Preset, rows: list[dict], records: list[dict], plots: list[
         f"seed {preset.train_seed}; {preset.episodes_per_position} demos at each of "
         f"p = {list(preset.train_positions)}{widths}{jitter}. "
         f"Evaluation: {len(preset.positions)} positions x seeds {list(preset.seeds)}, episodes capped at "
-        f"{preset.max_episode_steps} steps.",
+        f"{preset.max_episode_steps} steps. Whole-body controller at {preset.control_hz} Hz.",
         "",
         "Success rate [%] (successes / trials):",
         "",
@@ -573,17 +592,17 @@ def _run_trial(job: tuple) -> dict:
     """Worker: load (once per process) the checkpoint and an env, run one trial."""
     from lerobot_tact.evaluation import load_policy, make_env, run_trial
 
-    ckpt, task, t, options, max_steps, preset = job
+    ckpt, task, t, options, max_steps, preset, control_hz = job
     if _WORKER_CACHE.get("ckpt") != ckpt:
         _WORKER_CACHE["ckpt"] = ckpt
         _WORKER_CACHE["policy"] = load_policy(ckpt)
-    if _WORKER_CACHE.get("task") != task:
-        _WORKER_CACHE["task"] = task
-        _WORKER_CACHE["env"] = make_env(task, max_episode_steps=max_steps)
+    if _WORKER_CACHE.get("env_key") != (task, max_steps, control_hz):
+        _WORKER_CACHE["env_key"] = (task, max_steps, control_hz)
+        _WORKER_CACHE["env"] = make_env(task, max_episode_steps=max_steps, control_hz=control_hz)
     opts = {"box_position": float(t["p"]), "texture": "sponge", "size_scale": 1.0, "admittance": True}
     opts.update(options)
     result = run_trial(_WORKER_CACHE["env"], _WORKER_CACHE["policy"], trial_seed(t), opts)
-    return {**t, "preset": preset, "options": opts, **result}
+    return {**t, "preset": preset, "control_hz": control_hz, "options": opts, **result}
 
 
 def _init_worker() -> None:

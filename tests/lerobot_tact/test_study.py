@@ -223,3 +223,34 @@ def test_eval_workers_start_single_threaded_and_the_parent_env_is_restored(monke
     with study._single_threaded_children():
         assert os.environ["OMP_NUM_THREADS"] == "1" and os.environ["OPENBLAS_NUM_THREADS"] == "3"
     assert "OMP_NUM_THREADS" not in os.environ and os.environ["OPENBLAS_NUM_THREADS"] == "3"
+
+
+def test_a_study_at_a_lower_control_rate_records_and_evaluates_at_it_and_keeps_its_folder(tmp_path):
+    """``control_hz`` reaches the demonstrations and the trials; the folder then refuses another rate."""
+    from lerobot_tact.recording import read_episode_meta
+
+    slow = dataclasses.replace(TINY_LIFT, control_hz=50)
+    Study(slow, tmp_path, log=lambda m: None).run()
+    assert {m["control_hz"] for m in read_episode_meta(tmp_path / "data" / "kaleido_box_lift")} == {50}
+    assert {r["control_hz"] for r in _records(tmp_path)} == {50}
+    assert "Whole-body controller at 50 Hz." in (tmp_path / "results.md").read_text()
+    with pytest.raises(TactError, match=r"control_hz 50 \[Hz\], not 500: use the same rate"):
+        Study(TINY_LIFT, tmp_path, log=lambda m: None).run(["eval"])
+    with pytest.raises(TactError, match="control_hz 30 is not allowed; valid: 500, 250, 100, 50"):
+        dataclasses.replace(TINY_LIFT, control_hz=30)
+
+
+def test_reproduce_takes_a_subset_of_the_policies_and_a_control_rate(tmp_path, capsys):
+    from lerobot_tact.cli import main
+
+    out = tmp_path / "run"
+    args = ["reproduce", "--preset", "lift_quick", "--out", str(out), "--stages", ","]
+    assert main([*args, "--policies", "tact,replay", "--control-hz", "100"]) == 0
+    written = json.loads((out / "preset.json").read_text())
+    assert written["policies"] == ["tact", "replay"] and written["control_hz"] == 100
+    assert main([*args, "--policies", "tact,act"]) == 2
+    assert "valid are the 'lift_quick' preset's tact, tact_wo_vision" in capsys.readouterr().err
+    assert main([*args, "--control-hz", "30"]) == 2
+    assert "control_hz 30 is not allowed" in capsys.readouterr().err
+    assert main(args) == 2  # the folder holds the 100 Hz run
+    assert "control_hz 100 [Hz], not 500" in capsys.readouterr().err
