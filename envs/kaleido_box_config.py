@@ -38,7 +38,7 @@ class KaleidoBoxEnvConfig(EnvConfig):
     task: str | None = (
         "KaleidoBoxReorient-v1"  # gym task: KaleidoBoxReorient-v1, KaleidoBoxLift-v3, KaleidoBoxCarry-v3
     )
-    fps: int = 10  # policy rate [Hz] (one env step = 0.1 s of 500 Hz control)
+    fps: int = 10  # policy rate [Hz] (one env step = 0.1 s of control at control_hz)
     episode_length: int = 300  # max env steps per episode
     tactile_mode: str = "touch_proximity"  # touch_proximity (326 values) or touch (163)
     image_height: int = IMAGE_SHAPE[0]  # head camera height [px]

@@ -13,7 +13,8 @@ ENV_DT = 0.1
 CONTROL_RATES = (500, 250, 100, 50)
 """Allowed whole-body controller rates ``control_hz`` [Hz]: whole numbers of physics steps per tick and of
 ticks per env step. 500 is the paper's (one tick per physics step); the lower rates hold each tick's joint
-targets over 2, 5 or 10 physics steps and cut the controller's share of an env step by as much."""
+targets over 2, 5 or 10 physics steps and cut the controller's share of an env step, though not in proportion
+(the tactile admittance keeps its own period; README, "Measured")."""
 
 DEFAULT_CONTROL_HZ = 500
 

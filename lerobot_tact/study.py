@@ -430,13 +430,11 @@ class Study:
         self.log(f"[eval] {len(done)} trials done, {len(todo)} to run with {self.jobs} job(s)")
         if not todo:
             return
-        work = []
+        work, p = [], self.preset
         for t in todo:
             cond = CONDITIONS[t["condition"]]
-            ckpt = self.checkpoint(run_name(t["policy"], cond.data_fraction))
-            p = self.preset
-            job = (str(ckpt), self.env_task, t, cond.options, p.max_episode_steps, p.name, p.control_hz)
-            work.append(job)
+            ckpt = str(self.checkpoint(run_name(t["policy"], cond.data_fraction)))
+            work.append((ckpt, self.env_task, t, cond.options, p.max_episode_steps, p.name, p.control_hz))
         self.trials_path.parent.mkdir(parents=True, exist_ok=True)
         _drop_torn_tail(self.trials_path)
         t0 = time.perf_counter()
