@@ -33,11 +33,17 @@ import numpy as np
 
 import lerobot_tact  # noqa: F401
 from lerobot_tact.envs import names
-from lerobot_tact.envs.timing import check_control_hz
+from lerobot_tact.envs.timing import (
+    ENV_DT,
+    PHYSICS_DT,
+    check_control_hz,
+    physics_steps_per_tick,
+    ticks_per_step,
+)
 from lerobot_tact.teleop.scripted import ReorientOperator
 
-STEP_S = 0.1
-PHYSICS_STEPS = 50  # per env step
+STEP_S = ENV_DT  # one env step [s]
+PHYSICS_STEPS = round(ENV_DT / PHYSICS_DT)  # per env step (50)
 
 
 def _episode(backend: str, control_hz: int, seed: int):
@@ -57,7 +63,7 @@ def run(backend: str, control_hz: int, steps: int, seed: int = 0) -> dict[str, f
     """Per-step costs [ms] of one configuration: controller, physics, skin, render, rest, the plain step."""
     env, op = _episode(backend, control_hz, seed)
     base = env.unwrapped
-    ticks, per_tick = control_hz // 10, PHYSICS_STEPS * 10 // control_hz
+    ticks, per_tick = ticks_per_step(control_hz), physics_steps_per_tick(control_hz)
     m, d, ctrl = base.model, base.data, base.controller
     t_ctrl = t_phys = t_skin = t_render = 0.0
     t_ik = [0.0]
@@ -142,7 +148,7 @@ def main() -> None:
             + f" {1e3 / x['step']:8.1f} {STEP_S * 1e3 / x['step']:7.2f}"
         )
     f, k = med[ref], med[("mink", rates[0])]
-    ticks = rates[0] // 10
+    ticks = ticks_per_step(rates[0])
     print(
         f"per tick (fast, {rates[0]} Hz): controller {1e3 * f['controller'] / ticks:.0f} us"
         f" (of which IK solve {1e3 * f['ik'] / ticks:.0f} us),"

@@ -25,6 +25,7 @@ import numpy as np
 from lerobot_tact.controllers.dcm_feedback import DcmFeedback, DcmFeedbackParams
 from lerobot_tact.envs import names
 from lerobot_tact.envs.kaleido_box_env import KaleidoBoxEnv
+from lerobot_tact.envs.timing import DEFAULT_CONTROL_HZ
 
 PUSH_S = 0.2  # push duration [s] (two env steps)
 AFTER_STEPS = 40  # 4 s at rest after the push
@@ -74,7 +75,7 @@ def main() -> None:
     ap.add_argument("--max", type=float, default=60.0, help="largest impulse tried [N s]")
     ap.add_argument("--resolution", type=float, default=1.0, help="bisection resolution [N s]")
     ap.add_argument("--directions", default="forward,backward,sideways")
-    ap.add_argument("--control-hz", type=int, default=500, help="whole-body controller rate [Hz]")
+    ap.add_argument("--control-hz", type=int, default=DEFAULT_CONTROL_HZ, help="controller rate [Hz]")
     args = ap.parse_args()
     if not (args.max > 0 and args.resolution > 0):
         ap.error(f"--max {args.max} and --resolution {args.resolution} must be > 0 [N s]")

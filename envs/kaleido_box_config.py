@@ -11,7 +11,7 @@ from lerobot.configs import FeatureType, PolicyFeature
 from lerobot.envs.configs import EnvConfig
 
 from lerobot_tact.envs.registration import GYM_TASKS, NAMESPACE, register_envs
-from lerobot_tact.envs.timing import check_control_hz
+from lerobot_tact.envs.timing import DEFAULT_CONTROL_HZ, check_control_hz
 from lerobot_tact.errors import TactError
 from lerobot_tact.features import (
     ACTION,
@@ -53,7 +53,7 @@ class KaleidoBoxEnvConfig(EnvConfig):
     render_width: int = 320  # video frame width [px]
     render_height: int = 240  # video frame height [px]
     ik_backend: str = "fast"  # whole-body IK: fast (mink's QP from MuJoCo Jacobians) or mink
-    control_hz: int = 500  # whole-body controller rate [Hz]: 500 (the paper's), 250, 100 or 50 (faster)
+    control_hz: int = DEFAULT_CONTROL_HZ  # whole-body controller rate [Hz]: 500 (the paper's), 250, 100, 50
     features: dict[str, PolicyFeature] = field(default_factory=dict)
     features_map: dict[str, str] = field(
         default_factory=lambda: {

@@ -34,6 +34,8 @@ from lerobot_tact.envs.timing import (
     ENV_DT,
     PHYSICS_DT,
     check_control_hz,
+    physics_steps_per_tick,
+    ticks_per_step,
 )
 from lerobot_tact.errors import TactError
 from lerobot_tact.features import (
@@ -234,8 +236,8 @@ class KaleidoBoxEnv(gym.Env):
         self.ik_backend = ik_backend
         self.walking_mode = task == "carry" if walking_mode is None else bool(walking_mode)
         self.control_hz = control_hz
-        self._physics_per_tick = round(1.0 / (self.control_hz * PHYSICS_DT))
-        self._ticks_per_step = round(ENV_DT * self.control_hz)
+        self._physics_per_tick = physics_steps_per_tick(control_hz)
+        self._ticks_per_step = ticks_per_step(control_hz)
         self.render_mode = render_mode
         self.tactile_mode = tactile_mode
         self.image_size = tuple(int(v) for v in image_size)

@@ -26,3 +26,13 @@ def check_control_hz(control_hz) -> int:
             f"control_hz {control_hz!r} is not allowed; valid: {', '.join(map(str, CONTROL_RATES))} [Hz]"
         )
     return int(control_hz)
+
+
+def ticks_per_step(control_hz: int) -> int:
+    """Controller ticks in one env step at ``control_hz`` (50 at 500 Hz)."""
+    return round(ENV_DT * control_hz)
+
+
+def physics_steps_per_tick(control_hz: int) -> int:
+    """``mj_step`` calls per controller tick at ``control_hz`` (1 at 500 Hz): each tick's targets are held."""
+    return round(1.0 / (control_hz * PHYSICS_DT))

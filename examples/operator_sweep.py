@@ -20,6 +20,7 @@ import numpy as np
 
 import lerobot_tact  # noqa: F401  (gym ids)
 from lerobot_tact.envs.scene import LIFT_BOX_WIDTHS
+from lerobot_tact.envs.timing import DEFAULT_CONTROL_HZ
 from lerobot_tact.study import EVAL_POSITIONS, LIFT_EVAL_POSITIONS, LIFT_TRAIN_POSITIONS, TRAIN_POSITIONS
 from lerobot_tact.teleop.scripted import LiftOperator, ReorientOperator, run_episode
 
@@ -36,7 +37,7 @@ def main() -> None:
     ap.add_argument("--task", default="reorient", choices=sorted(TASKS))
     ap.add_argument("--seeds", default="0,1", help="operator seeds per position")
     ap.add_argument("--out", default=None, help="JSON file for the per-episode outcomes")
-    ap.add_argument("--control-hz", type=int, default=500, help="whole-body controller rate [Hz]")
+    ap.add_argument("--control-hz", type=int, default=DEFAULT_CONTROL_HZ, help="controller rate [Hz]")
     args = ap.parse_args()
     gym_id, operator_cls, positions, train_positions, widths, steps = TASKS[args.task]
     widths = widths or tuple(sorted(LIFT_BOX_WIDTHS.values()))

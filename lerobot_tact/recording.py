@@ -201,8 +201,9 @@ def record(
     root_path = pathlib.Path(root) if root else HF_LEROBOT_HOME / repo_id
     env = gym.make(gym_id(task), tactile_mode=tactile_mode, max_episode_steps=max_steps, **(env_kwargs or {}))
     base = env.unwrapped
+    done = read_episode_meta(root_path)
     # One controller rate per dataset (episodes recorded before control_hz existed ran at the default).
-    rates = {e.get("control_hz", DEFAULT_CONTROL_HZ) for e in read_episode_meta(root_path)}
+    rates = {e.get("control_hz", DEFAULT_CONTROL_HZ) for e in done}
     if rates - {base.control_hz}:
         env.close()
         raise TactError(
@@ -211,7 +212,6 @@ def record(
         )
     features = dataset_features(tactile_mode, obs_shape(base), video)
     ds = open_dataset(repo_id, root_path, features, base.layout, video)
-    done = read_episode_meta(root_path)
     # Trust only episodes that made it into the dataset (a crash between save and metadata write loses one).
     done = [e for e in done if e["episode_index"] < ds.meta.total_episodes]
     summary = RecordSummary()

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import argparse
 
+from lerobot_tact.envs.timing import DEFAULT_CONTROL_HZ
+
 
 def _floats(text: str) -> list[float]:
     try:
@@ -41,7 +43,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument(
         "--control-hz",
         type=int,
-        default=500,
+        default=DEFAULT_CONTROL_HZ,
         help="whole-body controller rate [Hz]: 500 (the paper's), 250, 100 or 50 (faster to record)",
     )
     p.add_argument("--no-video", action="store_true", help="store the head camera as images, not video")
