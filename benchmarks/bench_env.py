@@ -14,6 +14,8 @@ round runs the same seeded episode twice per configuration:
 The split is: controller, physics (``mj_step`` of the same scene and states: the bare physics), skin, render,
 and the rest of ``env.step`` (Python: action checks, task evaluation, info) as the plain step minus the
 instrumented parts. Real-time factor = 0.1 s / step time; for the bare physics, 0.1 s / (50 ``mj_step``).
+Physics plus render is the ceiling: the real-time factor a step would reach with a controller and skin that
+cost nothing.
 Configurations run in rotating order, round after round, on the same machine so noise hits all alike; the
 ratios printed are measured side by side.
 
@@ -163,6 +165,12 @@ def main() -> None:
         f"controller speed-up fast vs mink at {rates[0]} Hz: {k['controller'] / f['controller']:.2f}x"
         " (same machine, rotating rounds)"
     )
+    for (b, hz), x in med.items():  # what no controller work can beat on this machine
+        floor = x["physics"] + x["render"]
+        print(
+            f"{b} IK at {hz} Hz: physics + head render alone {floor:.2f} ms per step, at most"
+            f" {STEP_S * 1e3 / floor:.1f}x real time with a free controller and skin"
+        )
     for hz in rates[1:]:
         x = med[("fast", hz)]
         print(
