@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import copy
 import functools
 import os
 
@@ -112,8 +113,17 @@ TASK_NAMES = ("reorient", "lift", "carry")
 
 
 @functools.lru_cache(maxsize=16)
-def _cached_scene(opts: SceneOptions) -> mujoco.MjModel:
+def _compiled_scene(opts: SceneOptions) -> mujoco.MjModel:
     return compile_scene(opts)
+
+
+def _scene_model(opts: SceneOptions) -> mujoco.MjModel:
+    """The env's own copy of the compiled scene (1.2 ms; compiling takes 28 ms).
+
+    A user's edits of ``env.unwrapped.model`` (friction, masses, gains) stay in that env instead of reaching
+    every env of the process built from the same scene.
+    """
+    return copy.deepcopy(_compiled_scene(opts))
 
 
 class KaleidoBoxEnv(gym.Env):
@@ -456,7 +466,7 @@ class KaleidoBoxEnv(gym.Env):
     def _load_scene(self, scene: SceneOptions) -> None:
         self.close()
         self._scene = scene
-        self.model = _cached_scene(scene)
+        self.model = _scene_model(scene)
         if self.model.opt.timestep != PHYSICS_DT:  # the tick and step counts are built on it
             raise TactError(f"the scene's timestep is {self.model.opt.timestep} s, expected {PHYSICS_DT} s")
         self.data = mujoco.MjData(self.model)

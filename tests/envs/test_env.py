@@ -176,6 +176,28 @@ def test_a_physics_divergence_ends_the_episode_with_finite_observations(env, fie
     assert not info["sim_unstable"]  # the next episode starts clean
 
 
+def test_editing_one_envs_model_leaves_the_other_envs_alone():
+    """Each env owns its model: a user's edit (here the box's friction, as in domain randomisation) stays in
+    that env, also across a reset to the same scene, and does not reach another env of that scene, old or
+    new."""
+    from lerobot_tact.envs import names
+
+    a, b = KaleidoBoxEnv(), KaleidoBoxEnv()
+    a.reset(seed=0, options={"box_position": 0.0})
+    b.reset(seed=0, options={"box_position": 0.0})
+    box = a.model.geom(names.BOX_GEOM).id
+    default = b.model.geom_friction[box].copy()
+    a.model.geom_friction[box] = (0.1, 0.0, 0.0)
+    a.reset(seed=0, options={"box_position": 0.1})
+    c = KaleidoBoxEnv()
+    c.reset(seed=0, options={"box_position": 0.0})
+    assert a.model.geom_friction[box, 0] == 0.1
+    np.testing.assert_array_equal(b.model.geom_friction[box], default)
+    np.testing.assert_array_equal(c.model.geom_friction[box], default)
+    for e in (a, b, c):
+        e.close()
+
+
 def test_controller_diagnostics_reach_plots_and_info(env):
     """What the controller computed on the step's last tick: in ``controller.diagnostics`` and, the scalars,
     in ``info`` as ``ctrl_*``; standing still, the measured sole wrenches carry the robot's weight."""
