@@ -50,7 +50,7 @@ PHYSICS_STEPS = round(ENV_DT / PHYSICS_DT)  # per env step (50)
 
 def _episode(backend: str, control_hz: int, seed: int):
     env = gym.make(
-        "lerobot_tact/KaleidoBoxReorient-v1",
+        "lerobot_tact/KaleidoBoxReorient-v4",
         ik_backend=backend,
         control_hz=control_hz,
         max_episode_steps=10_000,

@@ -36,7 +36,7 @@ class KaleidoBoxEnvConfig(EnvConfig):
     """The Kaleido stand-in humanoid with an e-skin and box tasks (TACT paper)."""
 
     task: str | None = (
-        "KaleidoBoxReorient-v1"  # gym task: KaleidoBoxReorient-v1, KaleidoBoxLift-v3, KaleidoBoxCarry-v3
+        "KaleidoBoxReorient-v4"  # gym task: KaleidoBoxReorient-v4, KaleidoBoxLift-v4, KaleidoBoxCarry-v4
     )
     fps: int = 10  # policy rate [Hz] (one env step = 0.1 s of control at control_hz)
     episode_length: int = 300  # max env steps per episode

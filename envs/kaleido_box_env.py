@@ -138,14 +138,14 @@ class KaleidoBoxEnv(gym.Env):
 
     Tasks (``task``):
 
-    - ``reorient`` (``KaleidoBoxReorient-v1``): tip the upright box (0.14 x 0.12 x 0.40 m, narrow across the
+    - ``reorient`` (``KaleidoBoxReorient-v4``): tip the upright box (0.14 x 0.12 x 0.40 m, narrow across the
       robot) sideways >= 80 deg onto one of its side faces, resting and still. Fails when it comes to rest on
       a wrong face (``wrong_face``: tipped forward or back), leaves the table or is lifted clear > 0.5 s, or
       the robot falls. Position-sensitive: an arm placed for a box a few cm off meets the box's near face
       instead of its side and tips it forward.
-    - ``lift`` (``KaleidoBoxLift-v3``): hold the fragile box >= 0.10 m above the table for 3 s. Fails when it
+    - ``lift`` (``KaleidoBoxLift-v4``): hold the fragile box >= 0.10 m above the table for 3 s. Fails when it
       is dropped or crushed (> 80 N for > 0.3 s), or the robot falls.
-    - ``carry`` (``KaleidoBoxCarry-v3``): lift, then keep holding while the env walks the robot 1 m back
+    - ``carry`` (``KaleidoBoxCarry-v4``): lift, then keep holding while the env walks the robot 1 m back
       (``CARRY_WALK``, once the box has been held up for ``CARRY_START_HOLD``); succeeds when the walk is over
       and the box is still held; fails as lift. The controller runs in its walking mode (``walking_mode``).
 
@@ -195,6 +195,12 @@ class KaleidoBoxEnv(gym.Env):
     | | | physics stays at 500 Hz, each tick's joint targets are held until the next |
 
     ## Version history
+    * v4 (every task; ``reorient`` goes from v1 to v4, so that the three share a version): the servos have
+      torque limits (``forcerange`` in ``kaleido.xml``: PAL TALOS's, from MuJoCo Menagerie). In the scripted
+      reorientation they never bind (trajectories as in v1); in the lift the grippers saturate at 10 N m,
+      in a carry of the 0.44 m box the neck and one arm too. The floor's rendering grid is 0.1 m
+      (``scene.FLOOR_RENDER_GRID``; 0.05 m before): head frames 2-4 ms cheaper, pixels within 3/255. v1
+      (``reorient``) and v3 are retired (git history up to commit 271ecf8).
     * v3 (``lift`` and ``carry``; ``reorient`` stays v1): MuJoCo's noslip solver runs in the lift scenes
       (``scene.LIFT_NOSLIP_ITERATIONS``): a squeezed box no longer creeps out of the grip under its weight.
       New option ``box_mass`` (every task, ``reorient`` v1 included). v2 is retired (git history up to

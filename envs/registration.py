@@ -10,15 +10,15 @@ ENV_ENTRY_POINT = "lerobot_tact.envs.kaleido_box_env:KaleidoBoxEnv"
 NAMESPACE = "lerobot_tact"
 
 GYM_TASKS = {
-    "KaleidoBoxReorient-v1": ("reorient", 300),
-    "KaleidoBoxLift-v3": ("lift", 250),
-    "KaleidoBoxCarry-v3": ("carry", 450),
+    "KaleidoBoxReorient-v4": ("reorient", 300),
+    "KaleidoBoxLift-v4": ("lift", 250),
+    "KaleidoBoxCarry-v4": ("carry", 450),
 }
 """Gym task id -> (env task, default max_episode_steps at 10 Hz)."""
 
 
 def gym_id(task: str) -> str:
-    """Full gym id of a task name (``KaleidoBoxReorient-v1`` -> ``lerobot_tact/KaleidoBoxReorient-v1``)."""
+    """Full gym id of a task name (``KaleidoBoxReorient-v4`` -> ``lerobot_tact/KaleidoBoxReorient-v4``)."""
     name = task.split("/", 1)[-1]
     if name not in GYM_TASKS:
         raise TactError(f"unknown task {task!r}; valid: {', '.join(GYM_TASKS)}")

@@ -92,6 +92,11 @@ SPONGE_SOLIMP = (0.0, 0.95, 0.02, 0.5, 2.0)
 TEXTURES = ("sponge", "checker_yellow", "checker_red")
 """Box textures of the paper's texture study; ``sponge`` is the training texture."""
 
+FLOOR_RENDER_GRID = 0.1
+"""Spacing of the floor plane's rendering grid [m] (MuJoCo lights a plane per grid vertex; render only, the
+collision plane is infinite). 0.05 m (up to v1 / v3) drew 4x the quads: 2-4 ms more per 96x128 head frame on
+llvmpipe, for pixels within 3/255 of these."""
+
 TASK_BOXES = ("reorient", "lift")
 
 _TEXTURE_RGB = {
@@ -217,7 +222,7 @@ def _add_world(spec: mujoco.MjSpec, opts: SceneOptions) -> None:
     del grid
     spec.add_material(name="floor", textures=["", "grid"], texrepeat=[8, 8], reflectance=0.0)
     floor = spec.worldbody.add_geom(
-        name=names.FLOOR_GEOM, type=mujoco.mjtGeom.mjGEOM_PLANE, size=[6, 6, 0.05], material="floor"
+        name=names.FLOOR_GEOM, type=mujoco.mjtGeom.mjGEOM_PLANE, size=[6, 6, FLOOR_RENDER_GRID], material="floor"
     )
     floor.contype, floor.conaffinity, floor.group = 1, 3, names.WORLD_GEOM_GROUP
 

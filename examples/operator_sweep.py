@@ -26,9 +26,9 @@ from lerobot_tact.teleop.scripted import LiftOperator, ReorientOperator, run_epi
 
 TASKS = {
     # task: (gym id, operator, positions, training positions, widths, episode cap [steps])
-    "reorient": ("KaleidoBoxReorient-v1", ReorientOperator, EVAL_POSITIONS, TRAIN_POSITIONS, (None,), 150),
-    "lift": ("KaleidoBoxLift-v3", LiftOperator, LIFT_EVAL_POSITIONS, LIFT_TRAIN_POSITIONS, None, 150),
-    "carry": ("KaleidoBoxCarry-v3", LiftOperator, LIFT_EVAL_POSITIONS, LIFT_TRAIN_POSITIONS, None, 300),
+    "reorient": ("KaleidoBoxReorient-v4", ReorientOperator, EVAL_POSITIONS, TRAIN_POSITIONS, (None,), 150),
+    "lift": ("KaleidoBoxLift-v4", LiftOperator, LIFT_EVAL_POSITIONS, LIFT_TRAIN_POSITIONS, None, 150),
+    "carry": ("KaleidoBoxCarry-v4", LiftOperator, LIFT_EVAL_POSITIONS, LIFT_TRAIN_POSITIONS, None, 300),
 }
 
 

@@ -57,7 +57,7 @@ def load_policy(path: str | pathlib.Path, device: str = "cpu") -> LoadedPolicy:
     return LoadedPolicy(policy, pre, post, path)
 
 
-def make_env(task: str = "KaleidoBoxReorient-v1", max_episode_steps: int = 120, **kwargs) -> gym.Env:
+def make_env(task: str = "KaleidoBoxReorient-v4", max_episode_steps: int = 120, **kwargs) -> gym.Env:
     """The gym env ``lerobot_tact/<task>`` with a ``TimeLimit`` of ``max_episode_steps``."""
     register_envs()
     return gym.make(f"{NAMESPACE}/{task}", max_episode_steps=max_episode_steps, **kwargs)

@@ -146,7 +146,7 @@ def record(
     """Record scripted demonstrations (see the module docstring).
 
     Args:
-        task: gym task (``KaleidoBoxReorient-v1``, ``KaleidoBoxLift-v3`` or ``KaleidoBoxCarry-v3``).
+        task: gym task (``KaleidoBoxReorient-v4``, ``KaleidoBoxLift-v4`` or ``KaleidoBoxCarry-v4``).
         positions: box positions p [m].
         episodes_per_position: demonstrations to keep per position.
         repo_id: dataset repo id (e.g. ``local/kaleido_box_reorient``).

@@ -45,8 +45,8 @@ from lerobot_tact.training import (
 )
 
 STUDY_TASKS: dict[str, tuple[str, str]] = {
-    "reorient": ("KaleidoBoxReorient-v1", "local/kaleido_box_reorient"),
-    "lift": ("KaleidoBoxLift-v3", "local/kaleido_box_lift"),
+    "reorient": ("KaleidoBoxReorient-v4", "local/kaleido_box_reorient"),
+    "lift": ("KaleidoBoxLift-v4", "local/kaleido_box_lift"),
 }
 """Study task -> (env task, dataset repo id)."""
 

@@ -217,39 +217,43 @@
   </worldbody>
 
   <actuator>
-    <!-- kp [N m/rad]; dampratio 1 gives kv = 2 sqrt(kp I) from the reflected inertia -->
-    <position class="robot" name="l_hip_yaw" joint="l_hip_yaw" kp="1200" dampratio="1"/>
-    <position class="robot" name="l_hip_roll" joint="l_hip_roll" kp="1800" dampratio="1"/>
-    <position class="robot" name="l_hip_pitch" joint="l_hip_pitch" kp="2400" dampratio="1"/>
-    <position class="robot" name="l_knee" joint="l_knee" kp="2400" dampratio="1"/>
-    <position class="robot" name="l_ankle_pitch" joint="l_ankle_pitch" kp="2400" dampratio="1"/>
-    <position class="robot" name="l_ankle_roll" joint="l_ankle_roll" kp="900" dampratio="1"/>
-    <position class="robot" name="r_hip_yaw" joint="r_hip_yaw" kp="1200" dampratio="1"/>
-    <position class="robot" name="r_hip_roll" joint="r_hip_roll" kp="1800" dampratio="1"/>
-    <position class="robot" name="r_hip_pitch" joint="r_hip_pitch" kp="2400" dampratio="1"/>
-    <position class="robot" name="r_knee" joint="r_knee" kp="2400" dampratio="1"/>
-    <position class="robot" name="r_ankle_pitch" joint="r_ankle_pitch" kp="2400" dampratio="1"/>
-    <position class="robot" name="r_ankle_roll" joint="r_ankle_roll" kp="900" dampratio="1"/>
-    <position class="robot" name="waist_yaw" joint="waist_yaw" kp="2000" dampratio="1"/>
-    <position class="robot" name="waist_pitch" joint="waist_pitch" kp="2400" dampratio="1"/>
-    <position class="robot" name="neck_yaw" joint="neck_yaw" kp="90" dampratio="1"/>
-    <position class="robot" name="neck_pitch" joint="neck_pitch" kp="90" dampratio="1"/>
-    <position class="robot" name="l_shoulder_pitch" joint="l_shoulder_pitch" kp="600" dampratio="1"/>
-    <position class="robot" name="l_shoulder_roll" joint="l_shoulder_roll" kp="600" dampratio="1"/>
-    <position class="robot" name="l_shoulder_yaw" joint="l_shoulder_yaw" kp="400" dampratio="1"/>
-    <position class="robot" name="l_elbow" joint="l_elbow" kp="450" dampratio="1"/>
-    <position class="robot" name="l_wrist_yaw" joint="l_wrist_yaw" kp="120" dampratio="1"/>
-    <position class="robot" name="l_wrist_pitch" joint="l_wrist_pitch" kp="120" dampratio="1"/>
-    <position class="robot" name="l_wrist_roll" joint="l_wrist_roll" kp="90" dampratio="1"/>
-    <position class="robot" name="r_shoulder_pitch" joint="r_shoulder_pitch" kp="600" dampratio="1"/>
-    <position class="robot" name="r_shoulder_roll" joint="r_shoulder_roll" kp="600" dampratio="1"/>
-    <position class="robot" name="r_shoulder_yaw" joint="r_shoulder_yaw" kp="400" dampratio="1"/>
-    <position class="robot" name="r_elbow" joint="r_elbow" kp="450" dampratio="1"/>
-    <position class="robot" name="r_wrist_yaw" joint="r_wrist_yaw" kp="120" dampratio="1"/>
-    <position class="robot" name="r_wrist_pitch" joint="r_wrist_pitch" kp="120" dampratio="1"/>
-    <position class="robot" name="r_wrist_roll" joint="r_wrist_roll" kp="90" dampratio="1"/>
-    <position class="robot" name="l_gripper" joint="l_gripper" kp="20" dampratio="1"/>
-    <position class="robot" name="r_gripper" joint="r_gripper" kp="20" dampratio="1"/>
+    <!-- kp [N m/rad]; dampratio 1 gives kv = 2 sqrt(kp I) from the reflected inertia. forcerange [N m]: the
+         servo torque limits of PAL's TALOS (a 1.75 m, 95 kg humanoid; MuJoCo Menagerie,
+         pal_talos/talos_position.xml), joint by joint: hip yaw / roll / pitch = TALOS leg_1 / 2 / 3, knee = leg_4,
+         ankle pitch / roll = leg_5 / 6, waist yaw / pitch = torso_1 / 2, neck yaw / pitch = head_2 / 1, shoulder
+         pitch / roll / yaw = arm_1 / 2 / 3, elbow = arm_4, wrist yaw / pitch / roll = arm_5 / 6 / 7, gripper. -->
+    <position class="robot" name="l_hip_yaw" joint="l_hip_yaw" kp="1200" dampratio="1" forcerange="-100 100"/>
+    <position class="robot" name="l_hip_roll" joint="l_hip_roll" kp="1800" dampratio="1" forcerange="-160 160"/>
+    <position class="robot" name="l_hip_pitch" joint="l_hip_pitch" kp="2400" dampratio="1" forcerange="-160 160"/>
+    <position class="robot" name="l_knee" joint="l_knee" kp="2400" dampratio="1" forcerange="-400 400"/>
+    <position class="robot" name="l_ankle_pitch" joint="l_ankle_pitch" kp="2400" dampratio="1" forcerange="-160 160"/>
+    <position class="robot" name="l_ankle_roll" joint="l_ankle_roll" kp="900" dampratio="1" forcerange="-100 100"/>
+    <position class="robot" name="r_hip_yaw" joint="r_hip_yaw" kp="1200" dampratio="1" forcerange="-100 100"/>
+    <position class="robot" name="r_hip_roll" joint="r_hip_roll" kp="1800" dampratio="1" forcerange="-160 160"/>
+    <position class="robot" name="r_hip_pitch" joint="r_hip_pitch" kp="2400" dampratio="1" forcerange="-160 160"/>
+    <position class="robot" name="r_knee" joint="r_knee" kp="2400" dampratio="1" forcerange="-400 400"/>
+    <position class="robot" name="r_ankle_pitch" joint="r_ankle_pitch" kp="2400" dampratio="1" forcerange="-160 160"/>
+    <position class="robot" name="r_ankle_roll" joint="r_ankle_roll" kp="900" dampratio="1" forcerange="-100 100"/>
+    <position class="robot" name="waist_yaw" joint="waist_yaw" kp="2000" dampratio="1" forcerange="-200 200"/>
+    <position class="robot" name="waist_pitch" joint="waist_pitch" kp="2400" dampratio="1" forcerange="-200 200"/>
+    <position class="robot" name="neck_yaw" joint="neck_yaw" kp="90" dampratio="1" forcerange="-4 4"/>
+    <position class="robot" name="neck_pitch" joint="neck_pitch" kp="90" dampratio="1" forcerange="-8 8"/>
+    <position class="robot" name="l_shoulder_pitch" joint="l_shoulder_pitch" kp="600" dampratio="1" forcerange="-100 100"/>
+    <position class="robot" name="l_shoulder_roll" joint="l_shoulder_roll" kp="600" dampratio="1" forcerange="-100 100"/>
+    <position class="robot" name="l_shoulder_yaw" joint="l_shoulder_yaw" kp="400" dampratio="1" forcerange="-70 70"/>
+    <position class="robot" name="l_elbow" joint="l_elbow" kp="450" dampratio="1" forcerange="-70 70"/>
+    <position class="robot" name="l_wrist_yaw" joint="l_wrist_yaw" kp="120" dampratio="1" forcerange="-20 20"/>
+    <position class="robot" name="l_wrist_pitch" joint="l_wrist_pitch" kp="120" dampratio="1" forcerange="-8 8"/>
+    <position class="robot" name="l_wrist_roll" joint="l_wrist_roll" kp="90" dampratio="1" forcerange="-8 8"/>
+    <position class="robot" name="r_shoulder_pitch" joint="r_shoulder_pitch" kp="600" dampratio="1" forcerange="-100 100"/>
+    <position class="robot" name="r_shoulder_roll" joint="r_shoulder_roll" kp="600" dampratio="1" forcerange="-100 100"/>
+    <position class="robot" name="r_shoulder_yaw" joint="r_shoulder_yaw" kp="400" dampratio="1" forcerange="-70 70"/>
+    <position class="robot" name="r_elbow" joint="r_elbow" kp="450" dampratio="1" forcerange="-70 70"/>
+    <position class="robot" name="r_wrist_yaw" joint="r_wrist_yaw" kp="120" dampratio="1" forcerange="-20 20"/>
+    <position class="robot" name="r_wrist_pitch" joint="r_wrist_pitch" kp="120" dampratio="1" forcerange="-8 8"/>
+    <position class="robot" name="r_wrist_roll" joint="r_wrist_roll" kp="90" dampratio="1" forcerange="-8 8"/>
+    <position class="robot" name="l_gripper" joint="l_gripper" kp="20" dampratio="1" forcerange="-10 10"/>
+    <position class="robot" name="r_gripper" joint="r_gripper" kp="20" dampratio="1" forcerange="-10 10"/>
   </actuator>
 
   <sensor>

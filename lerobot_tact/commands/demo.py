@@ -1,6 +1,6 @@
 """``lerobot-tact demo`` (``make demo``): the whole pipeline on a small default, with LeRobot's own tools.
 
-1. **record** a few scripted demonstrations of ``KaleidoBoxReorient-v1`` into a LeRobotDataset;
+1. **record** a few scripted demonstrations of ``KaleidoBoxReorient-v4`` into a LeRobotDataset;
 2. **train** a small TACT with ``lerobot-train --policy.type=tact``;
 3. **evaluate** it with ``lerobot-eval --env.type=kaleido_box`` at a few box positions (with videos);
 4. **report**: one more closed-loop rollout in this process records the skin and the attention of the
@@ -73,7 +73,7 @@ def _record(args, root: pathlib.Path) -> dict:
     from lerobot_tact.recording import read_episode_meta, record
 
     s = record(
-        "KaleidoBoxReorient-v1", args.train_positions, args.episodes_per_position, REPO_ID, root, seed=0
+        "KaleidoBoxReorient-v4", args.train_positions, args.episodes_per_position, REPO_ID, root, seed=0
     )
     meta = read_episode_meta(root)
     print(f"demo: [record] {len(meta)} demonstrations in {root} ({s.kept} new, {s.rejected} rejected)")

@@ -17,7 +17,7 @@ def _floats(text: str) -> list[float]:
 def add_parser(subparsers) -> argparse.ArgumentParser:
     """Add the ``record`` subcommand."""
     p = subparsers.add_parser("record", help="record scripted demonstrations into a LeRobotDataset")
-    p.add_argument("--task", default="KaleidoBoxReorient-v1", help="gym task id")
+    p.add_argument("--task", default="KaleidoBoxReorient-v4", help="gym task id")
     p.add_argument(
         "--positions", type=_floats, default=[-0.1, 0.0, 0.1], help="box positions p [m], e.g. -0.1,0,0.1"
     )

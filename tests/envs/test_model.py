@@ -124,6 +124,24 @@ def test_each_actuated_joint_has_a_position_actuator_and_a_jointpos_sensor(model
     assert hinges == set(names.ROBOT_JOINTS)
 
 
+def test_every_servo_is_torque_limited_and_saturates_at_its_limit(model):
+    """Each servo has a symmetric torque limit; one driven far from its joint gives exactly that torque."""
+    for a in range(model.nu):
+        lo, hi = model.actuator_forcerange[a]
+        assert model.actuator_forcelimited[a] and hi > 0 and lo == -hi, model.actuator(a).name
+    data = mujoco.MjData(model)
+    mujoco.mj_resetDataKeyframe(model, data, model.key(names.KEYFRAME_STAND).id)
+    elbow = model.actuator("l_elbow")
+    jnt = model.joint("l_elbow")
+    limit = elbow.forcerange[1]
+    data.ctrl[elbow.id] = jnt.range[1]  # a target at the end of the range, far from the stand pose
+    mujoco.mj_forward(model, data)
+    unclamped = elbow.gainprm[0] * (data.ctrl[elbow.id] - data.qpos[jnt.qposadr[0]])
+    assert unclamped > 2 * limit
+    assert data.actuator_force[elbow.id] == limit
+    assert data.qfrc_actuator[jnt.dofadr[0]] == pytest.approx(limit)
+
+
 def test_joints_have_armature_and_limits(model):
     for j in names.ROBOT_JOINTS:
         jnt = model.joint(j)
