@@ -1,6 +1,6 @@
 <!--
   Kaleido stand-in: a life-size position-controlled humanoid built from primitives (no meshes).
-  About 1.76 m and 76 kg; free base, legs 2x6, waist yaw+pitch, arms 2x7, neck 2, one-finger grippers 2.
+  About 1.75 m and 80 kg; free base, legs 2x6, waist yaw+pitch, arms 2x7, neck 2, one-finger grippers 2.
   x forward, y left, z up; the robot stands at the origin facing +x. See README.md beside this file.
   The e-skin (163 cells), the proximity rays and the tactile sensors are added programmatically by
   lerobot_tact.envs.skin (MjSpec) from the layout in lerobot_tact.envs.skin_layout.
