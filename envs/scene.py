@@ -222,7 +222,10 @@ def _add_world(spec: mujoco.MjSpec, opts: SceneOptions) -> None:
     del grid
     spec.add_material(name="floor", textures=["", "grid"], texrepeat=[8, 8], reflectance=0.0)
     floor = spec.worldbody.add_geom(
-        name=names.FLOOR_GEOM, type=mujoco.mjtGeom.mjGEOM_PLANE, size=[6, 6, FLOOR_RENDER_GRID], material="floor"
+        name=names.FLOOR_GEOM,
+        type=mujoco.mjtGeom.mjGEOM_PLANE,
+        size=[6, 6, FLOOR_RENDER_GRID],
+        material="floor",
     )
     floor.contype, floor.conaffinity, floor.group = 1, 3, names.WORLD_GEOM_GROUP
 

@@ -178,8 +178,8 @@ def test_a_physics_divergence_ends_the_episode_with_finite_observations(env, fie
 
 def test_editing_one_envs_model_leaves_the_other_envs_alone():
     """Each env owns its model: a user's edit (here the box's friction, as in domain randomisation) stays in
-    that env, also across a reset to the same scene, and does not reach another env of that scene, old or
-    new."""
+    that env, also across resets to the same scene (another seed, another box position), and does not reach
+    another env of that scene, old or new."""
     from lerobot_tact.envs import names
 
     a, b = KaleidoBoxEnv(), KaleidoBoxEnv()
@@ -188,7 +188,8 @@ def test_editing_one_envs_model_leaves_the_other_envs_alone():
     box = a.model.geom(names.BOX_GEOM).id
     default = b.model.geom_friction[box].copy()
     a.model.geom_friction[box] = (0.1, 0.0, 0.0)
-    a.reset(seed=0, options={"box_position": 0.1})
+    for seed in range(1, 4):  # the lift width is sampled anew: the reorientation scene stays the same
+        a.reset(seed=seed, options={"box_position": 0.1})
     c = KaleidoBoxEnv()
     c.reset(seed=0, options={"box_position": 0.0})
     assert a.model.geom_friction[box, 0] == 0.1
