@@ -203,7 +203,7 @@ class KaleidoBoxEnv(gym.Env):
       torque limits (``forcerange`` in ``kaleido.xml``: PAL TALOS's, from MuJoCo Menagerie). In the scripted
       reorientation they never bind (trajectories as in v1); in the lift the grippers saturate at 10 N m,
       in a carry of the 0.44 m box the neck and one arm too. The floor's rendering grid is 0.1 m
-      (``scene.FLOOR_RENDER_GRID``; 0.05 m before): head frames 2-4 ms cheaper, pixels within 3/255. v1
+      (``scene.FLOOR_RENDER_GRID``; 0.05 m before): head frames 1.5-3 ms cheaper, pixels within 3/255. v1
       (``reorient``) and v3 are retired (git history up to commit 271ecf8).
     * v3 (``lift`` and ``carry``; ``reorient`` stays v1): MuJoCo's noslip solver runs in the lift scenes
       (``scene.LIFT_NOSLIP_ITERATIONS``): a squeezed box no longer creeps out of the grip under its weight.

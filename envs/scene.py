@@ -94,7 +94,7 @@ TEXTURES = ("sponge", "checker_yellow", "checker_red")
 
 FLOOR_RENDER_GRID = 0.1
 """Spacing of the floor plane's rendering grid [m] (MuJoCo lights a plane per grid vertex; render only, the
-collision plane is infinite). 0.05 m (up to v1 / v3) drew 4x the quads: 2-4 ms more per 96x128 head frame on
+collision plane is infinite). 0.05 m (up to v1 / v3) drew 4x the quads: 1.5-3 ms more per 96x128 head frame on
 llvmpipe, for pixels within 3/255 of these."""
 
 TASK_BOXES = ("reorient", "lift")
