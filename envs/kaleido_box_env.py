@@ -337,13 +337,9 @@ class KaleidoBoxEnv(gym.Env):
         """Reset to a standing robot and a box on the table (options: see the class docstring)."""
         super().reset(seed=seed)
         opts = self._resolve_options(options)
-        box = "reorient" if self.task_name == "reorient" else "lift"
-        # The reorientation scene has no use for the (still sampled) lift width: left at its default, it does
-        # not make two resets of the same reorientation scene load the model anew.
-        width = {"box_width": opts["box_width"]} if box == "lift" else {}
         scene = SceneOptions(
-            box=box,
-            **width,
+            box="reorient" if self.task_name == "reorient" else "lift",
+            box_width=opts["box_width"],
             size_scale=float(opts["size_scale"]),
             texture=opts["texture"],
             box_mass=None if opts["box_mass"] is None else float(opts["box_mass"]),

@@ -112,7 +112,8 @@ class SceneOptions:
 
     Attributes:
         box: ``reorient`` (upright box to tip over) or ``lift`` (fragile box to hold up).
-        box_width: lift box width [m] (ignored for ``reorient``).
+        box_width: lift box width [m] (``reorient`` ignores it: set to the default there, so that two
+            reorientation scenes are equal, and one compiled model, whatever width was asked for).
         size_scale: scale of all box dimensions (0.92..1.08).
         texture: one of ``TEXTURES``.
         box_mass: box mass [kg] in ``BOX_MASS_RANGE``; None: the task box's own (``REORIENT_BOX_MASS``,
@@ -136,6 +137,8 @@ class SceneOptions:
         if not 0.15 <= self.box_width <= 0.50:
             raise TactError(f"box_width {self.box_width} [m] outside [0.15, 0.50]")
         check_box_mass(self.box_mass)
+        if self.box == "reorient":
+            object.__setattr__(self, "box_width", SceneOptions.box_width)  # frozen dataclass
 
     @property
     def box_size(self) -> tuple[float, float, float]:
