@@ -35,6 +35,7 @@ import numpy as np
 
 import lerobot_tact  # noqa: F401
 from lerobot_tact.envs import names
+from lerobot_tact.envs.registration import TASK_GYM_IDS, gym_id
 from lerobot_tact.envs.timing import (
     ENV_DT,
     PHYSICS_DT,
@@ -50,7 +51,7 @@ PHYSICS_STEPS = round(ENV_DT / PHYSICS_DT)  # per env step (50)
 
 def _episode(backend: str, control_hz: int, seed: int):
     env = gym.make(
-        "lerobot_tact/KaleidoBoxReorient-v4",
+        gym_id(TASK_GYM_IDS["reorient"]),
         ik_backend=backend,
         control_hz=control_hz,
         max_episode_steps=10_000,

@@ -10,7 +10,7 @@ from dataclasses import dataclass, field
 from lerobot.configs import FeatureType, PolicyFeature
 from lerobot.envs.configs import EnvConfig
 
-from lerobot_tact.envs.registration import GYM_TASKS, NAMESPACE, register_envs
+from lerobot_tact.envs.registration import GYM_TASKS, NAMESPACE, TASK_GYM_IDS, register_envs
 from lerobot_tact.envs.timing import DEFAULT_CONTROL_HZ, check_control_hz
 from lerobot_tact.errors import TactError
 from lerobot_tact.features import (
@@ -35,9 +35,7 @@ from lerobot_tact.features import (
 class KaleidoBoxEnvConfig(EnvConfig):
     """The Kaleido stand-in humanoid with an e-skin and box tasks (TACT paper)."""
 
-    task: str | None = (
-        "KaleidoBoxReorient-v4"  # gym task: KaleidoBoxReorient-v4, KaleidoBoxLift-v4, KaleidoBoxCarry-v4
-    )
+    task: str | None = TASK_GYM_IDS["reorient"]  # gym task: KaleidoBox{Reorient,Lift,Carry}-v4
     fps: int = 10  # policy rate [Hz] (one env step = 0.1 s of control at control_hz)
     episode_length: int = 300  # max env steps per episode
     tactile_mode: str = "touch_proximity"  # touch_proximity (326 values) or touch (163)

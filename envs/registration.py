@@ -16,6 +16,9 @@ GYM_TASKS = {
 }
 """Gym task id -> (env task, default max_episode_steps at 10 Hz)."""
 
+TASK_GYM_IDS = {task: name for name, (task, _) in GYM_TASKS.items()}
+"""Env task -> its gym id (``reorient`` -> ``KaleidoBoxReorient-v4``), for defaults that name no version."""
+
 
 def gym_id(task: str) -> str:
     """Full gym id of a task name (``KaleidoBoxReorient-v4`` -> ``lerobot_tact/KaleidoBoxReorient-v4``)."""

@@ -19,6 +19,7 @@ import gymnasium as gym
 import numpy as np
 
 import lerobot_tact  # noqa: F401  (gym ids)
+from lerobot_tact.envs.registration import TASK_GYM_IDS
 from lerobot_tact.envs.scene import LIFT_BOX_WIDTHS
 from lerobot_tact.envs.timing import DEFAULT_CONTROL_HZ
 from lerobot_tact.study import EVAL_POSITIONS, LIFT_EVAL_POSITIONS, LIFT_TRAIN_POSITIONS, TRAIN_POSITIONS
@@ -26,9 +27,9 @@ from lerobot_tact.teleop.scripted import LiftOperator, ReorientOperator, run_epi
 
 TASKS = {
     # task: (gym id, operator, positions, training positions, widths, episode cap [steps])
-    "reorient": ("KaleidoBoxReorient-v4", ReorientOperator, EVAL_POSITIONS, TRAIN_POSITIONS, (None,), 150),
-    "lift": ("KaleidoBoxLift-v4", LiftOperator, LIFT_EVAL_POSITIONS, LIFT_TRAIN_POSITIONS, None, 150),
-    "carry": ("KaleidoBoxCarry-v4", LiftOperator, LIFT_EVAL_POSITIONS, LIFT_TRAIN_POSITIONS, None, 300),
+    "reorient": (TASK_GYM_IDS["reorient"], ReorientOperator, EVAL_POSITIONS, TRAIN_POSITIONS, (None,), 150),
+    "lift": (TASK_GYM_IDS["lift"], LiftOperator, LIFT_EVAL_POSITIONS, LIFT_TRAIN_POSITIONS, None, 150),
+    "carry": (TASK_GYM_IDS["carry"], LiftOperator, LIFT_EVAL_POSITIONS, LIFT_TRAIN_POSITIONS, None, 300),
 }
 
 

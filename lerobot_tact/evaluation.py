@@ -17,7 +17,7 @@ import gymnasium as gym
 import numpy as np
 import torch
 
-from lerobot_tact.envs.registration import NAMESPACE, register_envs
+from lerobot_tact.envs.registration import NAMESPACE, TASK_GYM_IDS, register_envs
 from lerobot_tact.errors import TactError
 
 
@@ -57,7 +57,7 @@ def load_policy(path: str | pathlib.Path, device: str = "cpu") -> LoadedPolicy:
     return LoadedPolicy(policy, pre, post, path)
 
 
-def make_env(task: str = "KaleidoBoxReorient-v4", max_episode_steps: int = 120, **kwargs) -> gym.Env:
+def make_env(task: str = TASK_GYM_IDS["reorient"], max_episode_steps: int = 120, **kwargs) -> gym.Env:
     """The gym env ``lerobot_tact/<task>`` with a ``TimeLimit`` of ``max_episode_steps``."""
     register_envs()
     return gym.make(f"{NAMESPACE}/{task}", max_episode_steps=max_episode_steps, **kwargs)

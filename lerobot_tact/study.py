@@ -32,6 +32,7 @@ from collections import defaultdict
 from collections.abc import Iterable
 from itertools import pairwise
 
+from lerobot_tact.envs.registration import TASK_GYM_IDS
 from lerobot_tact.envs.scene import LIFT_BOX_WIDTHS
 from lerobot_tact.envs.timing import DEFAULT_CONTROL_HZ, check_control_hz
 from lerobot_tact.errors import TactError
@@ -45,8 +46,8 @@ from lerobot_tact.training import (
 )
 
 STUDY_TASKS: dict[str, tuple[str, str]] = {
-    "reorient": ("KaleidoBoxReorient-v4", "local/kaleido_box_reorient"),
-    "lift": ("KaleidoBoxLift-v4", "local/kaleido_box_lift"),
+    "reorient": (TASK_GYM_IDS["reorient"], "local/kaleido_box_reorient"),
+    "lift": (TASK_GYM_IDS["lift"], "local/kaleido_box_lift"),
 }
 """Study task -> (env task, dataset repo id)."""
 

@@ -21,6 +21,7 @@ import sys
 import time
 
 from lerobot_tact.commands.record import _floats
+from lerobot_tact.envs.registration import TASK_GYM_IDS
 
 REPO_ID = "local/kaleido_box_reorient_demo"
 
@@ -73,7 +74,7 @@ def _record(args, root: pathlib.Path) -> dict:
     from lerobot_tact.recording import read_episode_meta, record
 
     s = record(
-        "KaleidoBoxReorient-v4", args.train_positions, args.episodes_per_position, REPO_ID, root, seed=0
+        TASK_GYM_IDS["reorient"], args.train_positions, args.episodes_per_position, REPO_ID, root, seed=0
     )
     meta = read_episode_meta(root)
     print(f"demo: [record] {len(meta)} demonstrations in {root} ({s.kept} new, {s.rejected} rejected)")

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 
+from lerobot_tact.envs.registration import TASK_GYM_IDS
 from lerobot_tact.envs.timing import DEFAULT_CONTROL_HZ
 
 
@@ -17,7 +18,7 @@ def _floats(text: str) -> list[float]:
 def add_parser(subparsers) -> argparse.ArgumentParser:
     """Add the ``record`` subcommand."""
     p = subparsers.add_parser("record", help="record scripted demonstrations into a LeRobotDataset")
-    p.add_argument("--task", default="KaleidoBoxReorient-v4", help="gym task id")
+    p.add_argument("--task", default=TASK_GYM_IDS["reorient"], help="gym task id")
     p.add_argument(
         "--positions", type=_floats, default=[-0.1, 0.0, 0.1], help="box positions p [m], e.g. -0.1,0,0.1"
     )

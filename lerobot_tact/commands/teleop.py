@@ -10,6 +10,7 @@ from __future__ import annotations
 import argparse
 import time
 
+from lerobot_tact.envs.registration import TASK_GYM_IDS
 from lerobot_tact.teleop.tracker_stream import DEFAULT_PORT
 
 
@@ -29,7 +30,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
 
     p = subparsers.add_parser("teleop", help="drive the simulated robot from a live tracker stream (UDP)")
     _common(p)
-    p.add_argument("--task", default="KaleidoBoxReorient-v4", help="gym task id")
+    p.add_argument("--task", default=TASK_GYM_IDS["reorient"], help="gym task id")
     p.add_argument("--calibration", default=None, help="calibration JSON from `lerobot-tact calibrate`")
     p.add_argument("--box-position", type=float, default=0.0, help="box position p [m]")
     p.add_argument("--episodes", type=int, default=1, help="episodes to run")
