@@ -12,7 +12,17 @@ import argparse
 import importlib
 import sys
 
-COMMANDS = ("demo", "skin_demo", "record", "teleop", "build_replay", "reproduce", "viz", "skin_stats")
+COMMANDS = (
+    "demo",
+    "skin_demo",
+    "record",
+    "teleop",
+    "tracker_replay",
+    "build_replay",
+    "reproduce",
+    "viz",
+    "skin_stats",
+)
 """Subcommand names, each the name of a module in :mod:`lerobot_tact.commands`."""
 
 

@@ -150,6 +150,7 @@ def record(
     max_attempts_factor: int = 3,
     box_widths: list[float] | None = None,
     position_jitter: float = 0.0,
+    tracker_log: str | os.PathLike | None = None,
 ) -> RecordSummary:
     """Record scripted demonstrations (see the module docstring).
 
@@ -174,6 +175,9 @@ def record(
             [m] (a human placing a box by hand), drawn from its own stream seeded by the operator seed; the
             episode still counts for its nominal position ``p`` (metadata ``box_position``, the placed one is
             ``placed_position``). 0 places every box exactly at ``p``.
+        tracker_log: also write the human poses (actions) of the episodes this run keeps, in the order they
+            are saved, as a tracker log at this path (:mod:`lerobot_tact.teleop.tracker_log`: 10 Hz, one
+            message per step), for ``lerobot-tact tracker-replay``; None writes none.
 
     Returns:
         The run summary.
@@ -227,6 +231,16 @@ def record(
             f"the dataset at {root_path} was recorded with control_hz {sorted(rates)} [Hz]; this recording"
             f" runs at {base.control_hz} Hz: pass the same control_hz or another root"
         )
+    log_writer = None
+    if tracker_log is not None:
+        from lerobot_tact.teleop.tracker_log import TrackerLogWriter
+
+        try:
+            log_writer = TrackerLogWriter(tracker_log, period=1.0 / FPS)
+        except OSError as e:
+            store.close()
+            env.close()
+            raise TactError(f"cannot write the tracker log {tracker_log}: {e}") from None
     summary = RecordSummary()
     first = store.num_episodes
     t0 = time.time()
@@ -256,10 +270,11 @@ def record(
                         options["box_width"] = box_widths[len(have) % len(box_widths)]
                     obs, info = env.reset(seed=op_seed, options=options)
                     operator.reset()
-                    frames = []
+                    frames, actions = [], []
                     for step in range(max_steps):
                         action = operator.act(step * 0.1, obs)
                         frames.append(frame_from_obs(obs, action, base.task_description))
+                        actions.append(np.asarray(action, dtype=float))
                         obs, _, term, trunc, info = env.step(action)
                         if term or trunc:
                             break
@@ -277,6 +292,8 @@ def record(
                             "failure_reason": info.get("failure_reason", ""),
                         }
                         entry = {"episode_index": store.save_episode(frames, entry), **entry}
+                        if log_writer is not None:
+                            log_writer.write(actions)
                         have.append(entry)
                         summary.kept += 1
                         stats["kept"] += 1
@@ -290,6 +307,8 @@ def record(
         stop.summary, stop.total_episodes, stop.root = summary, store.num_episodes, root_path
         raise stop from None
     finally:
+        if log_writer is not None:
+            log_writer.close()
         store.close()
         bar.close()
         env.close()

@@ -50,6 +50,11 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     )
     p.add_argument("--no-video", action="store_true", help="store the head camera as images, not video")
     p.add_argument("--push-to-hub", action="store_true", help="push with LeRobot's push_to_hub when done")
+    p.add_argument(
+        "--tracker-log",
+        default=None,
+        help="also write the kept episodes' human poses as a tracker log (JSON lines) for tracker-replay",
+    )
     return p
 
 
@@ -77,6 +82,7 @@ def run(args) -> int:
             box_widths=args.box_widths,
             position_jitter=args.position_jitter,
             env_kwargs={"control_hz": args.control_hz},
+            tracker_log=args.tracker_log,
         )
     except Interrupted as e:
         print(
@@ -89,6 +95,10 @@ def run(args) -> int:
         f"kept {s.kept}, rejected {s.rejected}, operator success {100 * s.success_rate:.0f}% "
         f"of {s.attempts} attempts, {s.seconds:.0f} s; per position: {s.per_position}"
     )
+    if args.tracker_log:
+        print(
+            f"tracker log of the kept episodes: {args.tracker_log} (stream it: lerobot-tact tracker-replay)"
+        )
     if args.push_to_hub:
         from lerobot.datasets.lerobot_dataset import LeRobotDataset
 

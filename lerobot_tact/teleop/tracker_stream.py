@@ -48,6 +48,10 @@ DEFAULT_PORT = 5005
 MAX_DATAGRAM = 65507
 """Largest UDP payload [bytes]."""
 
+RESTART_GAP = 1.0
+"""A message this much older [s] than the newest one is a restarted sender (its clock began again), not a
+datagram UDP delivered late: it is taken, and the stream goes on from its time (``n_restarts``)."""
+
 
 def _quat_matrix(q: ArrayLike) -> np.ndarray:
     w, x, y, z = np.asarray(q, dtype=float)
@@ -76,8 +80,10 @@ def message_to_action(msg: dict) -> tuple[float, np.ndarray]:
     """
     try:
         t = float(msg["t"])
-    except (KeyError, TypeError, ValueError):
+    except (KeyError, TypeError, ValueError, OverflowError):
         raise TactError("tracker message: 't' (sender time [s]) missing or not a number") from None
+    if not np.isfinite(t):
+        raise TactError(f"tracker message: 't' = {t} (sender time [s]); valid: a finite number")
     waist_p, waist_q = _pose(msg, "waist", True)
     Rw = _quat_matrix(waist_q)
     a = np.zeros(ACTION_DIM)
@@ -153,6 +159,12 @@ def action_to_message(
 class TrackerStreamReceiver:
     """Non-blocking UDP receiver keeping the newest well-formed sample.
 
+    Every datagram that is not a valid message (not UTF-8 JSON, a missing or malformed field, a non-finite
+    time) is dropped and counted in ``n_malformed`` (the last reason in ``last_error``); one that is not newer
+    than the newest so far (UDP may reorder and duplicate) is dropped and counted in ``n_out_of_order``. A
+    message more than ``RESTART_GAP`` older than the newest is a restarted sender and is taken
+    (``n_restarts``). Nothing a sender can put in a datagram raises from :meth:`poll`.
+
     Args:
         host: address to bind (``127.0.0.1`` for loopback, ``0.0.0.0`` for a LAN).
         port: UDP port (0 picks a free one; see :attr:`port`).
@@ -171,6 +183,8 @@ class TrackerStreamReceiver:
         self._last_t = -np.inf
         self.n_received = 0
         self.n_malformed = 0
+        self.n_out_of_order = 0
+        self.n_restarts = 0
         self.last_error = ""
 
     @property
@@ -186,17 +200,29 @@ class TrackerStreamReceiver:
                 data = self._sock.recv(MAX_DATAGRAM)
             except BlockingIOError:
                 break
+            except OSError as e:  # e.g. ICMP errors surfacing on the socket: not a datagram
+                self.last_error = f"socket: {e}"
+                break
             self.n_received += 1
             try:
                 t, a = message_to_action(json.loads(data))
-            except (TactError, json.JSONDecodeError, UnicodeDecodeError) as e:
+            except Exception as e:  # noqa: BLE001  (untrusted input: any decoding failure drops the datagram)
                 self.n_malformed += 1
-                self.last_error = str(e)
+                self.last_error = f"{type(e).__name__}: {e}"[:200]
                 continue
-            if t > self._last_t:  # UDP may reorder: keep only newer samples
-                self._last_t = t
-                newest = (t, a)
+            if t < self._last_t - RESTART_GAP:
+                self.n_restarts += 1
+            elif t <= self._last_t:  # UDP may reorder and duplicate: keep only newer samples
+                self.n_out_of_order += 1
+                continue
+            self._last_t = t
+            newest = (t, a)
         return newest
+
+    @property
+    def n_dropped(self) -> int:
+        """Datagrams dropped: malformed plus out of order."""
+        return self.n_malformed + self.n_out_of_order
 
     def close(self) -> None:
         """Close the socket."""
