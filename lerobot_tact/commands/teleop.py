@@ -10,10 +10,35 @@ from __future__ import annotations
 import argparse
 import signal
 import sys
-import time
 
 from lerobot_tact.envs.registration import TASK_GYM_IDS
+from lerobot_tact.envs.timing import DEFAULT_CONTROL_HZ
+from lerobot_tact.teleop.display import KEY_HELP
 from lerobot_tact.teleop.tracker_stream import DEFAULT_PORT
+
+TELEOP_DESCRIPTION = f"""\
+Drive the simulated robot from a tracker stream (UDP, see lerobot_tact/teleop/tracker_stream.py) in real time,
+one 0.1 s env step per 0.1 s of wall clock; steps that end late are counted and reported, never hidden.
+
+Without --display, each episode starts at once and runs until the env ends it (success, failure or
+--max-steps); --episodes of them are recorded when --repo-id is given.
+
+With --display, a MuJoCo viewer shows the robot, the box semi-transparent, the contacts (magenta points,
+cyan force arrows) and the skin cells (green; blue when something is near; yellow to red when touched),
+with an overlay: episodes kept, recording state, episode time, tracker gate (engaged / ramping / holding:
+stale or jump), stream packet counts and real-time lag. The scene runs between episodes; the keys:
+  Enter   start an episode (resets the scene, records from its first step)
+  End     stop the episode and save it
+  Delete  discard the episode in progress (and reset the scene)
+  Home    reset the scene (while recording: the episode starts again)
+  Insert  toggle the skin overlay
+  ({KEY_HELP}; the viewer binds every letter key.)
+The window needs a display: on a machine without one run `xvfb-run -a lerobot-tact teleop --display ...`;
+MUJOCO_GL (egl/osmesa) only concerns the env's headless camera.
+
+Without trackers: `lerobot-tact tracker-replay LOG` streams a recorded log (see `lerobot-tact record
+--tracker-log`).
+"""
 
 
 def _common(p: argparse.ArgumentParser) -> None:
@@ -30,7 +55,12 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     c.add_argument("--no-mirror", action="store_true", help="drive the robot unmirrored (default: mirrored)")
     c.set_defaults(_run=run_calibrate)
 
-    p = subparsers.add_parser("teleop", help="drive the simulated robot from a live tracker stream (UDP)")
+    p = subparsers.add_parser(
+        "teleop",
+        help="drive the simulated robot from a live tracker stream (UDP)",
+        description=TELEOP_DESCRIPTION,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
     _common(p)
     p.add_argument("--task", default=TASK_GYM_IDS["reorient"], help="gym task id")
     p.add_argument("--calibration", default=None, help="calibration JSON from `lerobot-tact calibrate`")
@@ -39,6 +69,17 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--max-steps", type=int, default=300, help="episode length cap [env steps of 0.1 s]")
     p.add_argument("--repo-id", default=None, help="record into this LeRobotDataset (e.g. local/my_demos)")
     p.add_argument("--root", default=None, help="dataset folder")
+    p.add_argument(
+        "--display",
+        action="store_true",
+        help="open the operator display (a MuJoCo viewer window; needs a display: see below)",
+    )
+    p.add_argument(
+        "--control-hz",
+        type=int,
+        default=DEFAULT_CONTROL_HZ,
+        help="whole-body controller rate [Hz]: 500 (the paper's), 250, 100 or 50 (for a slow machine)",
+    )
     return p
 
 
@@ -59,21 +100,35 @@ def run_calibrate(args) -> int:
 
 
 def run(args) -> int:
-    """Real-time loop: stream -> gate -> env.step at 10 Hz; each finished episode is saved if recording.
+    """The real-time loop (:class:`~lerobot_tact.teleop.live.LiveSession`), saving each kept episode.
 
     Each saved episode survives any kill (see :mod:`lerobot_tact.crash_safe`). Ctrl-C, SIGTERM and SIGHUP
     discard the episode in progress (or finish its save), print one line with the episodes kept and exit with
     ``128 + signal number``; rerunning with the same ``--root`` appends to the dataset.
     """
+    from lerobot_tact.errors import TactError
+
+    if args.episodes < 1:
+        raise TactError(f"--episodes {args.episodes}; valid: an integer >= 1")
+    if args.display:  # before the env is built: a missing display is the first thing to hear about
+        from lerobot_tact.teleop.display import check_display
+
+        check_display()
     import gymnasium as gym
 
     import lerobot_tact  # noqa: F401
     from lerobot_tact.crash_safe import Interrupted, StopSignals
     from lerobot_tact.envs.registration import gym_id
-    from lerobot_tact.recording import dataset_features, frame_from_obs, obs_shape, open_dataset
-    from lerobot_tact.teleop.tracker_stream import TrackerStreamOperator, TrackerStreamReceiver
+    from lerobot_tact.recording import dataset_features, obs_shape, open_dataset
+    from lerobot_tact.teleop.live import LiveSession
+    from lerobot_tact.teleop.tracker_stream import TrackerStreamReceiver
 
-    env = gym.make(gym_id(args.task), calibration=args.calibration, max_episode_steps=args.max_steps)
+    env = gym.make(
+        gym_id(args.task),
+        calibration=args.calibration,
+        max_episode_steps=args.max_steps,
+        control_hz=args.control_hz,
+    )
     base = env.unwrapped
     store = None
     if args.repo_id:
@@ -94,35 +149,34 @@ def run(args) -> int:
         except BaseException:
             env.close()
             raise
-    rx = TrackerStreamReceiver(args.host, args.port)
+    try:
+        rx = TrackerStreamReceiver(args.host, args.port)
+    except BaseException:
+        if store is not None:
+            store.close()
+        env.close()
+        raise
+    display = None
     print(f"teleop: listening on udp://{args.host}:{rx.port}; Ctrl-C stops (saved episodes are kept)")
     first = store.num_episodes if store is not None else 0
+    session = None
     try:
         with StopSignals():
-            for ep in range(args.episodes):
-                obs, _ = env.reset(seed=ep, options={"box_position": args.box_position})
-                op = TrackerStreamOperator(rx, base.rest_action)
-                frames, info, next_t = [], {}, time.monotonic()
-                while True:
-                    action = op.act()
-                    frames.append(frame_from_obs(obs, action, base.task_description))
-                    obs, _, term, trunc, info = env.step(action)
-                    if term or trunc:
-                        break
-                    next_t += 0.1
-                    time.sleep(max(0.0, next_t - time.monotonic()))
-                print(f"teleop: episode {ep}: success {info.get('is_success')}, {len(frames)} steps")
-                if store is not None:
-                    store.save_episode(
-                        frames,
-                        {
-                            **base.episode_options,
-                            "operator": "tracker_stream",
-                            "steps": len(frames),
-                            "success": bool(info.get("is_success")),
-                            "failure_reason": info.get("failure_reason", ""),
-                        },
-                    )
+            if args.display:
+                from lerobot_tact.teleop.display import KEY_HELP, LiveDisplay
+
+                display = LiveDisplay()
+                print(f"teleop: display open; keys: {KEY_HELP}")
+            session = LiveSession(
+                env,
+                rx,
+                args.episodes,
+                store=store,
+                box_position=args.box_position,
+                display=display,
+                row={"control_hz": base.control_hz},
+            )
+            session.run()
     except KeyboardInterrupt as e:
         name = e.name if isinstance(e, Interrupted) else "SIGINT"
         kept = ""
@@ -132,6 +186,14 @@ def run(args) -> int:
         print(f"teleop: stopped by {name}: the episode in progress is discarded{kept}", file=sys.stderr)
         return 128 + (e.signum if isinstance(e, Interrupted) else signal.SIGINT)
     finally:
+        if session is not None:
+            print(
+                f"teleop: stream: {rx.n_received} packets received, {rx.n_malformed} malformed and "
+                f"{rx.n_out_of_order} out of order dropped, {rx.n_restarts} sender restarts"
+                + (f" (last error: {rx.last_error})" if rx.last_error else "")
+            )
+        if display is not None:
+            display.close()
         if store is not None:
             store.close()
         rx.close()
