@@ -84,11 +84,15 @@ def limited_ranges(model: mujoco.MjModel, params: IKParams) -> np.ndarray:
 
 
 def velocity_limits(model: mujoco.MjModel, params: IKParams) -> dict[str, float]:
-    """``JOINT_VELOCITY_LIMITS`` of the joints the model has, empty when ``params.velocity_limits`` is off."""
+    """Joint velocity limits of the IK [rad/s], empty when ``params.velocity_limits`` is off.
+
+    ``JOINT_VELOCITY_LIMITS`` of the joints the model has, the ``WAIST_JOINTS`` held to
+    ``params.waist_speed`` at most.
+    """
     if not params.velocity_limits:
         return {}
     return {
-        j: v
+        j: min(v, params.waist_speed) if j in WAIST_JOINTS else v
         for j, v in JOINT_VELOCITY_LIMITS.items()
         if mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, j) >= 0
     }
@@ -133,6 +137,20 @@ class IKParams:
         waist_yaw_range: the waist yaw the IK keeps to [rad] (joint range -0.8..0.8; the scripted
             operators turn it by 0.18 rad at most).
         velocity_limits: hold the joints to ``JOINT_VELOCITY_LIMITS``.
+        waist_speed: the waist joints' velocity limit [rad/s] (TALOS's torso joints can turn at 5.4). The
+            waist carries the upper body, 42 kg of the robot's 80, so its speed is the robot's balance:
+            pitching it at w moves the whole-body CoM at about 0.53 x 0.25 m x w (the upper body's CoM
+            sits ~0.25 m above the waist), and the LIPM's capture point (omega = sqrt(g / z_c) = 3.3 /s)
+            stays over the 0.24 m sole only while that speed is below about 0.12 m x 3.3 /s = 0.4 m/s,
+            i.e. w < 3 rad/s, before the arms' own motion; turning it at w gives the upper body
+            (1.4 kg m^2 about the waist axis, arms down) a yaw momentum the soles must stop by
+            friction (MuJoCo's torsional friction 0.02 m x ~800 N, ~16 N m: 0.1 s for 1 rad/s, 0.5 s for
+            5.4). 1.0 rad/s keeps a 3x margin on both, and 3x the scripted demonstrations' peak (0.30 rad/s
+            yaw, 0.34 pitch: 3 reorient and 4 lift episodes, v5). Measured (``benchmarks/bench_safety.py
+            --quick``, 3 seeds x 10 s per task and action kind, v5): 14 of 27 episodes fell with the waist
+            at TALOS's 5.4 rad/s (the feet slid under the upper body's yaw swings, or the CoM was thrown
+            behind the heels as the waist rose), 1 of 27 at 1.0 rad/s (a hand slammed onto the box and
+            table with 350 N, lifting the robot off its feet).
     """
 
     com_cost: float = 100.0
@@ -149,12 +167,17 @@ class IKParams:
     waist_pitch_range: tuple[float, float] = (-0.15, 0.7)
     waist_yaw_range: tuple[float, float] = (-0.3, 0.3)
     velocity_limits: bool = True
+    waist_speed: float = 1.0
 
     def __post_init__(self):
         for f in dataclasses.fields(self):
             v = getattr(self, f.name)
             if isinstance(v, float) and v < 0:
                 raise TactError(f"IKParams.{f.name} must be >= 0, got {v}")
+        if not (np.isfinite(self.waist_speed) and self.waist_speed > 0):
+            raise TactError(
+                f"IKParams.waist_speed = {self.waist_speed!r} [rad/s]; valid: a finite number > 0"
+            )
         for name in ("waist_pitch_range", "waist_yaw_range"):
             r = getattr(self, name)
             if not (len(r) == 2 and all(np.isfinite(r)) and r[0] <= 0.0 <= r[1]):

@@ -224,6 +224,10 @@ class KaleidoBoxEnv(gym.Env):
     | | | physics stays at 500 Hz, each tick's joint targets are held until the next |
 
     ## Version history
+    * v6 (every task): the IK holds the waist joints to 1.0 rad/s (``IKParams.waist_speed``; TALOS's 5.4
+      before), so that a policy's wild command cannot throw the robot off its feet with the upper body
+      (``benchmarks/bench_safety.py``). The scripted demonstrations' waist stays below 0.34 rad/s. v5 is
+      retired (git history up to commit 846599f).
     * v5 (every task): touch is the mean pressure on each cell [kPa], from MuJoCo's contact forces spread by a
       sponge foundation model over sheets that cover each link (``lerobot_tact.envs.skin``); the head camera
       is PAL TALOS's (``envs/assets/kaleido.xml``); what the camera cannot see varies per episode: the box's

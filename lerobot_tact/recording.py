@@ -155,7 +155,7 @@ def record(
     """Record scripted demonstrations (see the module docstring).
 
     Args:
-        task: gym task (``KaleidoBoxReorient-v5``, ``KaleidoBoxLift-v5`` or ``KaleidoBoxCarry-v5``).
+        task: gym task (``KaleidoBoxReorient-v6``, ``KaleidoBoxLift-v6`` or ``KaleidoBoxCarry-v6``).
         positions: box positions p [m].
         episodes_per_position: demonstrations to keep per position.
         repo_id: dataset repo id (e.g. ``local/kaleido_box_reorient``).

@@ -15,6 +15,7 @@ from lerobot_tact.controllers.whole_body_ik import (
     IKTargets,
     WholeBodyIK,
     limited_ranges,
+    velocity_limits,
 )
 from lerobot_tact.envs.scene import robot_only_model
 from lerobot_tact.errors import TactError
@@ -249,3 +250,32 @@ def test_posture_costs_weight_the_waist_joints_only(model):
     waist = [model.jnt_dofadr[model.joint(j).id] for j in WAIST_JOINTS]
     assert np.all(cost[waist] == 3.0)
     assert np.all(np.delete(cost, waist) == 0.05)
+
+
+@pytest.mark.parametrize("backend", [FastWholeBodyIK, WholeBodyIK])
+def test_waist_turns_no_faster_than_waist_speed(model, backend):
+    """Targets that swing the arms around (and the waist with them) move the waist at <= waist_speed."""
+    q0 = model.key_qpos[0].copy()
+    params = IKParams(waist_speed=0.5, waist_posture_cost=0.0)  # a free waist: the arms' targets turn it
+    ik = backend(model, q0, params, gripper_joints=GRIPPERS)
+    tg = IKTargets.reached_at(model, q0)
+    for s in SIDES:  # both hands far to the left: the waist yaws towards them
+        tg.wrists[s] = tg.wrists[s] + np.array([0.3, 0.6, 0.3])
+        tg.elbows[s] = tg.elbows[s] + np.array([0.1, 0.4, 0.2])
+    dofs = [model.joint(j).dofadr[0] for j in ("waist_yaw", "waist_pitch")]
+    peak = 0.0
+    for _ in range(200):
+        ik.solve(q0[:7], tg, DT)
+        peak = max(peak, float(np.abs(ik._last_v[dofs]).max()))
+    assert peak <= 0.5 * (1 + 1e-6) + LIMIT_TOL / DT
+    assert peak > 0.45, f"the waist should run at its limit, peaked at {peak:.3f} rad/s"
+    free = IKParams(waist_speed=100.0, waist_posture_cost=0.0)
+    assert velocity_limits(model, free)["waist_yaw"] == JOINT_VELOCITY_LIMITS["waist_yaw"]
+    assert velocity_limits(model, params)["waist_yaw"] == 0.5
+    assert velocity_limits(model, params)["l_elbow"] == JOINT_VELOCITY_LIMITS["l_elbow"]
+
+
+@pytest.mark.parametrize("bad", [0.0, -1.0, float("nan"), float("inf")])
+def test_waist_speed_must_be_positive_and_finite(bad):
+    with pytest.raises(TactError, match="waist_speed"):
+        IKParams(waist_speed=bad)

@@ -23,7 +23,7 @@ H, W = 240, 320
 @pytest.fixture(scope="module")
 def pressed():
     """The env with its box floating against the left wrist, 4 mm into its skin (one ``mj_forward``)."""
-    env = gym.make("lerobot_tact/KaleidoBoxReorient-v5")
+    env = gym.make("lerobot_tact/KaleidoBoxReorient-v6")
     env.reset(seed=0, options={"box_position": 0.0})
     base = env.unwrapped
     m, d = base.model, base.data
