@@ -26,6 +26,7 @@ import os
 import queue
 import subprocess
 import sys
+import threading
 
 import numpy as np
 
@@ -97,14 +98,15 @@ class LiveDisplay:
     """The viewer window: :meth:`update` after every env step, :meth:`commands` for the keys pressed.
 
     Args:
-        camera: initial free camera (lookat [m], distance [m], azimuth [deg], elevation [deg]): behind and
-            left of the robot, looking over its shoulder at the table, as an operator stands.
+        camera: initial free camera (lookat [m], distance [m], azimuth [deg], elevation [deg]): in front of
+            the robot and to its left, across the table, so the box, both arms and the chest skin are in view.
     """
 
-    def __init__(self, camera: tuple = ((0.25, 0.0, 0.95), 2.2, 35.0, -28.0)):
+    def __init__(self, camera: tuple = ((0.2, 0.0, 0.95), 2.0, 145.0, -25.0)):
         self._keys: queue.SimpleQueue = queue.SimpleQueue()
         self._camera = camera
         self._handle = None
+        self._thread: threading.Thread | None = None
         self._source = None
         self.skin_on = True
 
@@ -123,18 +125,21 @@ class LiveDisplay:
         if self._handle is not None:  # the env loaded a new scene: a new window on the new model
             old = self._handle.cam
             cam = (old.lookat.copy(), old.distance, old.azimuth, old.elevation)
-            self._handle.close()
+            self.close()
         self._source = env.model
         option = mujoco.MjvOption()
         self._model = configure_scene(env.model, option)
         self._data = mujoco.MjData(self._model)
         mujoco.mj_copyData(self._data, self._model, env.data)
+        before = set(threading.enumerate())
         try:
             self._handle = mujoco.viewer.launch_passive(
                 self._model, self._data, key_callback=self._on_key, show_left_ui=False, show_right_ui=False
             )
         except Exception as e:  # noqa: BLE001  (GLFW/GL failures come as several types)
             raise TactError(f"cannot open the viewer: {type(e).__name__}: {e}. {NO_DISPLAY_HELP}") from e
+        started = [t for t in threading.enumerate() if t not in before]
+        self._thread = started[0] if started else None  # the viewer's render thread
         h = self._handle
         with h.lock():
             h.opt.flags[:] = option.flags
@@ -202,8 +207,15 @@ class LiveDisplay:
         )
         h.sync()
 
-    def close(self) -> None:
-        """Close the window."""
+    def close(self, timeout: float = 10.0) -> None:
+        """Close the window and wait (up to ``timeout`` [s]) for its render thread to end.
+
+        Waiting matters: a process that exits while the render thread still swaps buffers dies of an X error
+        (``GLXBadDrawable``) after GLFW was terminated at exit.
+        """
         if self._handle is not None:
             self._handle.close()
             self._handle = None
+        if self._thread is not None:
+            self._thread.join(timeout)
+            self._thread = None

@@ -1,6 +1,6 @@
 """Real-time pacing of the teleoperation loop: one env step (0.1 s of simulation) per 0.1 s of wall clock.
 
-The env steps faster than real time (about 30 ms per 0.1 s step of the reorientation at 500 Hz on a
+The env steps faster than real time (about 30 ms per 0.1 s step of the v5 reorientation at 500 Hz on a
 2-core Intel Xeon VM, mujoco 4.1.0, 2026-12-18), so :meth:`RealTimePacer.wait` sleeps until each step's
 deadline. When a step ends after its deadline the loop is *late*: the step is counted and the lag recorded.
 A lag up to ``catch_up`` is made up by running the next steps without sleeping (the simulation briefly runs

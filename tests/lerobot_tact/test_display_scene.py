@@ -9,6 +9,7 @@ import pytest
 
 import lerobot_tact  # noqa: F401
 from lerobot_tact.envs import names
+from lerobot_tact.envs.registration import TASK_GYM_IDS, gym_id
 from lerobot_tact.errors import TactError
 from lerobot_tact.teleop.display_scene import (
     BOX_ALPHA,
@@ -23,7 +24,7 @@ H, W = 240, 320
 @pytest.fixture(scope="module")
 def pressed():
     """The env with its box floating against the left wrist, 4 mm into its skin (one ``mj_forward``)."""
-    env = gym.make("lerobot_tact/KaleidoBoxReorient-v6")
+    env = gym.make(gym_id(TASK_GYM_IDS["reorient"]))
     env.reset(seed=0, options={"box_position": 0.0})
     base = env.unwrapped
     m, d = base.model, base.data

@@ -229,10 +229,11 @@ def test_keys_start_stop_discard_and_reset_episodes():
     import gymnasium as gym
 
     import lerobot_tact  # noqa: F401
+    from lerobot_tact.envs.registration import TASK_GYM_IDS, gym_id
     from lerobot_tact.teleop.live import LiveSession
     from tests.lerobot_tact.udp_stream import rest_pose_stream
 
-    env = gym.make("lerobot_tact/KaleidoBoxReorient-v6", max_episode_steps=100)
+    env = gym.make(gym_id(TASK_GYM_IDS["reorient"]), max_episode_steps=100)
     display = FakeDisplay(
         {
             2: [Command.START, Command.TOGGLE_SKIN],  # idle for two steps, then a take
