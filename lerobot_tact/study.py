@@ -136,6 +136,21 @@ DEFAULT_TRAIN_SEED = 1000
 THREE_SEEDS = (1000, 1001, 1002)
 """Training seeds of the CPU-sized presets: the seed alone moved a policy by 3-5 of 21 positions."""
 
+TRAIN_DEVICES = (None, "auto", "cpu", "cuda")
+"""Allowed ``Preset.device`` values (see :class:`Preset`)."""
+
+
+def resolve_train_device(device: str | None) -> str | None:
+    """The ``--policy.device`` of ``Preset.device`` in this process: ``auto`` is ``cuda`` if torch sees a GPU.
+
+    Call it where the training runs (a cluster's GPU task sees its GPU; the driver may see none).
+    """
+    if device != "auto":
+        return device
+    import torch
+
+    return "cuda" if torch.cuda.is_available() else "cpu"
+
 
 @dataclasses.dataclass(frozen=True)
 class Preset:
@@ -163,6 +178,13 @@ class Preset:
             training position (uniform), as a human placing it by hand would; 0: exactly at the position.
         control_hz: the env's whole-body controller rate [Hz] for the recording and the evaluation (500, the
             paper's, by default; see ``KaleidoBoxEnv``).
+        device: torch device of ``lerobot-train`` (one of :data:`TRAIN_DEVICES`): None leaves it to LeRobot
+            (no ``--policy.device``: its own choice, a GPU when it sees one); ``auto`` passes
+            ``--policy.device=cuda`` where the training process sees a GPU, else ``cpu``, and
+            ``--policy.use_amp=false``, which the checkpoint's config keeps, so that ``lerobot-eval`` of it
+            runs without autocast (LeRobot's bf16 evaluation path is avoided); ``cpu`` / ``cuda`` pass that
+            device and the same AMP setting.
+            The study's own evaluation runs on the CPU whatever this is.
     """
 
     name: str
@@ -183,9 +205,14 @@ class Preset:
     train_widths: tuple[float, ...] | None = None
     train_position_jitter: float = 0.0
     control_hz: int = DEFAULT_CONTROL_HZ
+    device: str | None = None
 
     def __post_init__(self):
         check_control_hz(self.control_hz)
+        if self.device not in TRAIN_DEVICES:
+            raise TactError(
+                f"device {self.device!r} is not allowed; valid: {', '.join(map(repr, TRAIN_DEVICES))}"
+            )
         if self.task not in STUDY_TASKS:
             raise TactError(f"unknown study task {self.task!r}; valid: {', '.join(STUDY_TASKS)}")
         bad = [p for p in self.policies if p not in POLICIES]
@@ -305,6 +332,7 @@ PRESETS: dict[str, Preset] = {
         lr=1e-5,
         pretrained_backbone=True,
         max_episode_steps=150,
+        device="auto",  # lerobot-train on cuda where the trainer sees a GPU, AMP off
     ),
     # The paper's Table I in simulation: 27 lift demonstrations (9 per seen width), four policies, three
     # training seeds, the three seen widths and an unseen one at 9 positions. Cost on 2 CPU cores, from the
@@ -322,6 +350,7 @@ PRESETS: dict[str, Preset] = {
         lr=1e-5,
         pretrained_backbone=True,
         train_seeds=(DEFAULT_TRAIN_SEED,),
+        device="auto",
     ),
 }
 
@@ -468,32 +497,44 @@ class Study:
         """Train (or resume, or skip) every run of the preset, one training seed after the other."""
         episodes = None
         for seed in self.preset.train_seeds:
-            for run, (policy, frac) in train_runs(self.preset).items():
-                folder = self.run_dir(run, seed)
+            for run in train_runs(self.preset):
                 if self._finished(run, seed):
-                    self.log(f"[train] {folder.name}: done, skipped")
+                    self.log(f"[train] {self.run_dir(run, seed).name}: done, skipped")
                     continue
                 episodes = episodes or self.episodes()
-                ids = episode_subset(episodes, frac, self.preset.train_positions)
-                before = trained_steps(folder)
-                t0 = time.perf_counter()
-                if POLICIES[policy] is None:
-                    self._build_replay(run, ids, seed)
-                else:
-                    self._lerobot_train(run, policy, ids, seed)
-                dt = time.perf_counter() - t0
-                self.log(f"[train] {folder.name}: {len(ids)} demonstrations, {dt:.0f} s")
-                self._time(
-                    "train",
-                    dt,
-                    run=folder.name,
-                    policy=policy,
-                    train_seed=seed,
-                    demonstrations=len(ids),
-                    steps_from=before,
-                    steps_to=trained_steps(folder),
-                    device=_device_name(_policy_device(checkpoint_dir(folder))),
-                )
+                self._append_timing(self.train_run(run, seed, episodes))
+
+    def train_run(
+        self, run: str, train_seed: int, episodes: list[dict] | None = None, die_with_parent: bool = False
+    ) -> dict:
+        """Train (or resume) one run, or build its Replay, here; returns its ``timings.jsonl`` line.
+
+        The line (:func:`timing_record`) names this host; the caller appends it. ``episodes``: the
+        demonstrations' metadata (read when None). ``die_with_parent``: the ``lerobot-train`` subprocess is
+        killed when this process dies (see :func:`lerobot_tact.training.lerobot_train`).
+        """
+        policy, frac = train_runs(self.preset)[run]
+        folder = self.run_dir(run, train_seed)
+        ids = episode_subset(episodes or self.episodes(), frac, self.preset.train_positions)
+        before = trained_steps(folder)
+        t0 = time.perf_counter()
+        if POLICIES[policy] is None:
+            self._build_replay(run, ids, train_seed)
+        else:
+            self._lerobot_train(run, policy, ids, train_seed, die_with_parent)
+        dt = time.perf_counter() - t0
+        self.log(f"[train] {folder.name}: {len(ids)} demonstrations, {dt:.0f} s")
+        return timing_record(
+            "train",
+            dt,
+            run=folder.name,
+            policy=policy,
+            train_seed=train_seed,
+            demonstrations=len(ids),
+            steps_from=before,
+            steps_to=trained_steps(folder),
+            device=_device_name(_policy_device(checkpoint_dir(folder))),
+        )
 
     def _runs_to_train(self) -> list[tuple[str, int]]:
         """The ``lerobot-train`` (run, seed) pairs not finished yet (Replay builds need no training)."""
@@ -531,15 +572,19 @@ class Study:
             f"--seed={train_seed}",
             "--num_workers=1",
             "--wandb.enable=false",
+            *_device_args(p.device),
         ]
 
-    def _lerobot_train(self, run: str, policy: str, episodes: list[int], train_seed: int) -> None:
+    def _lerobot_train(
+        self, run: str, policy: str, episodes: list[int], train_seed: int, die_with_parent: bool = False
+    ) -> None:
         folder = self.run_dir(run, train_seed)
         lerobot_train(
             folder,
             self.train_args(policy, episodes, train_seed),
             self.preset.steps,
             folder.parent / f"{folder.name}.log",
+            die_with_parent=die_with_parent,
         )
 
     def _build_replay(self, run: str, episodes: list[int], train_seed: int) -> None:
@@ -566,11 +611,7 @@ class Study:
         self.log(f"[eval] {len(done)} trials done, {len(todo)} to run with {self.jobs} job(s)")
         if not todo:
             return
-        work, p = [], self.preset
-        for t in todo:
-            cond = CONDITIONS[t["condition"]]
-            ckpt = str(self.checkpoint(run_name(t["policy"], cond.data_fraction), t["train_seed"]))
-            work.append((ckpt, self.env_task, t, cond.options, p.max_episode_steps, p.name, p.control_hz))
+        work = [self.trial_job(t) for t in todo]
         self.trials_path.parent.mkdir(parents=True, exist_ok=True)
         _drop_torn_tail(self.trials_path)
         t0 = time.perf_counter()
@@ -586,6 +627,12 @@ class Study:
         finally:
             if i:  # also when stopped part way: the trials written so far and their time
                 self._time("eval", time.perf_counter() - t0, trials=i, jobs=self.jobs, device="cpu")
+
+    def trial_job(self, t: dict) -> tuple:
+        """The argument of the evaluation worker (``_run_trial``) for trial ``t`` (one of :func:`trials`)."""
+        p, cond = self.preset, CONDITIONS[t["condition"]]
+        ckpt = str(self.checkpoint(run_name(t["policy"], cond.data_fraction), t["train_seed"]))
+        return (ckpt, self.env_task, t, cond.options, p.max_episode_steps, p.name, p.control_hz)
 
     # -------------------------------------------------------------- report
     def timings(self) -> list[dict]:
@@ -617,6 +664,17 @@ class Study:
         Trials of an older run in ``out`` (without ``train_seed``) get their folder's training seed written
         into ``trials.jsonl`` first (a rewrite of the file to a temporary one, then a rename).
         """
+        stages = self.prepare(stages)
+        for s in STAGES:
+            if s in stages:
+                getattr(self, {"eval": "evaluate"}.get(s, s))()
+
+    def prepare(self, stages: Iterable[str]) -> list[str]:
+        """What :meth:`run` does before the stages; returns ``stages`` as a list.
+
+        Checks the stage names, the ImageNet weights (when a run still has to train from them) and the
+        folder's controller rate, writes the older trials' training seed in and ``out/preset.json``.
+        """
         stages = list(stages)
         bad = [s for s in stages if s not in STAGES]
         if bad:
@@ -627,9 +685,7 @@ class Study:
         self.out.mkdir(parents=True, exist_ok=True)
         self._add_legacy_train_seed()
         (self.out / "preset.json").write_text(json.dumps(dataclasses.asdict(self.preset), indent=1))
-        for s in STAGES:
-            if s in stages:
-                getattr(self, {"eval": "evaluate"}.get(s, s))()
+        return stages
 
     def _check_control_rate(self) -> None:
         """One controller rate per output folder: demos, policies and trials of another rate do not mix."""
@@ -656,20 +712,34 @@ class Study:
 
     def _time(self, stage: str, seconds: float, **fields) -> None:
         """Append a stage's wall time, with the host and its load, to ``timings.jsonl``."""
-        rec = {
-            "stage": stage,
-            "seconds": round(seconds, 1),
-            **fields,
-            "host": host_info(),
-            "load_1min": round(os.getloadavg()[0], 2) if hasattr(os, "getloadavg") else None,
-            "finished": time.strftime("%Y-%m-%dT%H:%M:%S"),
-        }
+        self._append_timing(timing_record(stage, seconds, **fields))
+
+    def _append_timing(self, rec: dict) -> None:
+        """Append one line (:func:`timing_record`) to ``timings.jsonl``."""
         self.out.mkdir(parents=True, exist_ok=True)
         with open(self.timings_path, "a") as f:
             f.write(json.dumps(rec) + "\n")
 
 
 STAGES = ("record", "train", "eval", "report")
+
+
+def timing_record(stage: str, seconds: float, **fields) -> dict:
+    """A ``timings.jsonl`` line: a stage's wall time [s], its fields, this host, its load, the end time."""
+    return {
+        "stage": stage,
+        "seconds": round(seconds, 1),
+        **fields,
+        "host": host_info(),
+        "load_1min": round(os.getloadavg()[0], 2) if hasattr(os, "getloadavg") else None,
+        "finished": time.strftime("%Y-%m-%dT%H:%M:%S"),
+    }
+
+
+def _device_args(device: str | None) -> list[str]:
+    """``lerobot-train`` device arguments of ``Preset.device`` (none for None), resolved in this process."""
+    resolved = resolve_train_device(device)
+    return [] if resolved is None else [f"--policy.device={resolved}", "--policy.use_amp=false"]
 
 
 def _read_jsonl(path: pathlib.Path) -> list[dict]:

@@ -27,6 +27,19 @@ IMAGENET_BACKBONE = "ResNet18_Weights.IMAGENET1K_V1"
 """ImageNet weights ACT (and TACT) start their ResNet18 from (``--policy.pretrained_backbone_weights``)."""
 
 
+def backbone_weights_file() -> tuple[str, pathlib.Path]:
+    """The download URL of ``IMAGENET_BACKBONE`` and where torchvision looks for it in this process.
+
+    The path is ``<torch.hub.get_dir()>/checkpoints/<file>``: ``$TORCH_HOME/hub/...``, by default
+    ``~/.cache/torch/hub/checkpoints/``.
+    """
+    import torch
+    from torchvision.models import ResNet18_Weights
+
+    url = ResNet18_Weights[IMAGENET_BACKBONE.split(".")[-1]].url
+    return url, pathlib.Path(torch.hub.get_dir()) / "checkpoints" / os.path.basename(url)
+
+
 def ensure_backbone_weights() -> pathlib.Path:
     """Make sure torchvision's ``IMAGENET_BACKBONE`` file is in the torch hub cache; return its path.
 
@@ -37,10 +50,8 @@ def ensure_backbone_weights() -> pathlib.Path:
         TactError: if the file is not cached and cannot be downloaded.
     """
     import torch
-    from torchvision.models import ResNet18_Weights
 
-    url = ResNet18_Weights[IMAGENET_BACKBONE.split(".")[-1]].url
-    path = pathlib.Path(torch.hub.get_dir()) / "checkpoints" / os.path.basename(url)
+    url, path = backbone_weights_file()
     if path.is_file():
         return path
     try:
@@ -54,22 +65,43 @@ def ensure_backbone_weights() -> pathlib.Path:
     return path
 
 
-def run_logged(cmd: list[str], log: str | os.PathLike) -> None:
-    """Run ``cmd`` with stdout/stderr appended to ``log`` (offline hub by default); raise on failure."""
+def _die_with_parent() -> None:
+    """In a child before ``exec``: Linux sends it SIGKILL when the process that started it dies."""
+    import ctypes
+    import signal
+
+    PR_SET_PDEATHSIG = 1
+    ctypes.CDLL(None, use_errno=True).prctl(PR_SET_PDEATHSIG, int(signal.SIGKILL))
+
+
+def run_logged(cmd: list[str], log: str | os.PathLike, die_with_parent: bool = False) -> None:
+    """Run ``cmd`` with stdout/stderr appended to ``log`` (offline hub by default); raise on failure.
+
+    ``die_with_parent`` (Linux): ``cmd`` is killed when this process dies, so that a worker killed by a
+    cluster does not leave a trainer running on in the output folder. Elsewhere it has no effect.
+    """
     env = dict(os.environ, HF_HUB_OFFLINE=os.environ.get("HF_HUB_OFFLINE", "1"))
+    pre = _die_with_parent if die_with_parent and sys.platform.startswith("linux") else None
     with open(log, "a") as f:
         f.write(" ".join(cmd) + "\n")
         f.flush()
-        rc = subprocess.call(cmd, stdout=f, stderr=subprocess.STDOUT, env=env)
+        rc = subprocess.call(cmd, stdout=f, stderr=subprocess.STDOUT, env=env, preexec_fn=pre)
     if rc != 0:
         raise TactError(f"{' '.join(cmd[:3])} failed with exit status {rc}; see {log}")
 
 
-def lerobot_train(run_dir: str | os.PathLike, args: list[str], steps: int, log: str | os.PathLike) -> bool:
+def lerobot_train(
+    run_dir: str | os.PathLike,
+    args: list[str],
+    steps: int,
+    log: str | os.PathLike,
+    die_with_parent: bool = False,
+) -> bool:
     """Train into ``run_dir`` with ``lerobot-train <args> --steps=<steps> --output_dir=<run_dir>``.
 
     A run whose last checkpoint has ``steps`` steps is skipped; one with an earlier checkpoint is resumed from
     it (``--resume=true``); a folder without any checkpoint is removed and the run starts over.
+    ``die_with_parent``: see :func:`run_logged`.
 
     Returns:
         True if the trainer ran, False if the run was already finished.
@@ -85,7 +117,7 @@ def lerobot_train(run_dir: str | os.PathLike, args: list[str], steps: int, log: 
             shutil.rmtree(run_dir)
         cmd = [*args, f"--steps={steps}", f"--output_dir={run_dir}"]
     run_dir.parent.mkdir(parents=True, exist_ok=True)
-    run_logged([sys.executable, "-m", "lerobot.scripts.lerobot_train", *cmd], log)
+    run_logged([sys.executable, "-m", "lerobot.scripts.lerobot_train", *cmd], log, die_with_parent)
     return True
 
 
