@@ -22,6 +22,7 @@ COMMANDS = (
     "reproduce",
     "viz",
     "skin_stats",
+    "fetch_weights",
 )
 """Subcommand names, each the name of a module in :mod:`lerobot_tact.commands`."""
 
