@@ -18,7 +18,20 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     )
     p.add_argument("--preset", default="quick", choices=sorted(PRESETS), help="study size (see README)")
     p.add_argument("--out", default=None, help="output folder (default: outputs/reproduce/<preset>)")
-    p.add_argument("--jobs", type=int, default=1, help="parallel evaluation processes")
+    p.add_argument("--jobs", type=int, default=1, help="parallel evaluation processes (--backend local)")
+    p.add_argument(
+        "--backend",
+        default="local",
+        choices=("local", "ray"),
+        help="local: processes on the local host (default); ray: Ray tasks on a cluster (needs pip install"
+        " 'lerobot_policy_tact[ray]' and an --out shared by every node; see the README's 'On a cluster')",
+    )
+    p.add_argument(
+        "--address",
+        default=None,
+        help="--backend ray: the cluster to join, 'auto' (started with 'ray start' on this node) or HOST:PORT"
+        " (default: Ray's choice, RAY_ADDRESS or a new Ray on the local host)",
+    )
     p.add_argument("--stages", default=",".join(STAGES), help=f"comma-separated subset of {','.join(STAGES)}")
     p.add_argument(
         "--policies", default=None, help="comma-separated subset of the preset's policies (default: all)"
@@ -101,7 +114,19 @@ def run(args) -> int:
             raise TactError(f"--report-only: no trials at {study.trials_path}; run the eval stage first")
         print(f"results: {study.report()}")
         return 0
-    rc = run_study(study, [s.strip() for s in args.stages.split(",") if s.strip()])
+    runner = study
+    backend = getattr(args, "backend", "local")
+    address = getattr(args, "address", None)
+    if backend == "ray":
+        if args.jobs != 1:
+            raise TactError(f"--jobs {args.jobs} applies to --backend local; Ray schedules by resources")
+        from lerobot_tact.study_ray import RayStudy, import_ray
+
+        import_ray()  # a missing extra: one clear line before anything runs
+        runner = RayStudy(study, address=address)
+    elif address is not None:
+        raise TactError(f"--address {address!r} applies to --backend ray only")
+    rc = run_study(runner, [s.strip() for s in args.stages.split(",") if s.strip()])
     if rc == 0 and (study.out / "results.md").is_file():
         print(f"results: {study.out / 'results.md'}")
     return rc
@@ -109,6 +134,8 @@ def run(args) -> int:
 
 def run_study(study, stages: list[str]) -> int:
     """Run a study's stages; Ctrl-C, SIGTERM and SIGHUP end it cleanly with ``128 + signal``.
+
+    ``study``: a :class:`~lerobot_tact.study.Study` or a :class:`~lerobot_tact.study_ray.RayStudy`.
 
     What is finished stays (every trial is in ``trials.jsonl`` once its line is written; the recording keeps
     every saved episode), a one-line message says how many trials are kept, and the same command resumes.
