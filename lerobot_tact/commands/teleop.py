@@ -177,21 +177,19 @@ def run(args) -> int:
                 row={"control_hz": base.control_hz},
             )
             session.run()
+        _print_stream_summary(rx)
     except KeyboardInterrupt as e:
+        if session is not None:
+            _print_stream_summary(rx)  # before the last line, which says how the run ended
         name = e.name if isinstance(e, Interrupted) else "SIGINT"
         kept = ""
         if store is not None:  # a signal held during a save is raised once it is done: count from the store
             n = store.num_episodes
             kept = f"; {n} episodes kept in {store.root} ({n - first} saved by this run)"
+        sys.stdout.flush()  # what was printed before comes before the last line
         print(f"teleop: stopped by {name}: the episode in progress is discarded{kept}", file=sys.stderr)
         return 128 + (e.signum if isinstance(e, Interrupted) else signal.SIGINT)
     finally:
-        if session is not None:
-            print(
-                f"teleop: stream: {rx.n_received} packets received, {rx.n_malformed} malformed and "
-                f"{rx.n_out_of_order} out of order dropped, {rx.n_restarts} sender restarts"
-                + (f" (last error: {rx.last_error})" if rx.last_error else "")
-            )
         if display is not None:
             display.close()
         if store is not None:
@@ -199,3 +197,13 @@ def run(args) -> int:
         rx.close()
         env.close()
     return 0
+
+
+def _print_stream_summary(rx) -> None:
+    """One line: the datagrams the receiver took and dropped."""
+    print(
+        f"teleop: stream: {rx.n_received} packets received, {rx.n_malformed} malformed and "
+        f"{rx.n_out_of_order} out of order dropped, {rx.n_restarts} sender restarts"
+        + (f" (last error: {rx.last_error})" if rx.last_error else ""),
+        flush=True,
+    )
