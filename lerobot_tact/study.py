@@ -604,10 +604,14 @@ class Study:
             done[trial_key(rec)] = rec
         return done
 
+    def pending_trials(self) -> tuple[dict[tuple, dict], list[dict]]:
+        """The finished trials (:meth:`done_trials`) and the preset's trials not among them, in plan order."""
+        done = self.done_trials()
+        return done, [t for t in trials(self.preset) if trial_key(t) not in done]
+
     def evaluate(self) -> None:
         """Run every trial not yet recorded; results appended to ``trials.jsonl`` as they finish."""
-        done = self.done_trials()
-        todo = [t for t in trials(self.preset) if trial_key(t) not in done]
+        done, todo = self.pending_trials()
         self.log(f"[eval] {len(done)} trials done, {len(todo)} to run with {self.jobs} job(s)")
         if not todo:
             return

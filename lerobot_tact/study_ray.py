@@ -53,8 +53,6 @@ from lerobot_tact.study import (
     run_name,
     timing_record,
     train_runs,
-    trial_key,
-    trials,
 )
 
 RAY_EXTRA = "pip install 'lerobot_policy_tact[ray]'"
@@ -308,8 +306,7 @@ class RayStudy:
     def _submit_evaluation(self, train_refs: dict) -> None:
         """Submit the unfinished trials, per checkpoint, each task after its checkpoint's training task."""
         study = self.study
-        done = study.done_trials()
-        todo = [t for t in trials(study.preset) if trial_key(t) not in done]
+        done, todo = study.pending_trials()
         batches = eval_batches(study, todo, self.eval_batch)
         study.log(f"[ray] eval: {len(done)} trials done, {len(todo)} to run in {len(batches)} tasks")
         task = self._ray.remote(num_cpus=1)(_eval_task)
