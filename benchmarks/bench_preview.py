@@ -100,7 +100,7 @@ def main() -> None:
     planner.zmp_reference(0.0, 1001, DT)
 
     def rebuild():
-        planner._changed()  # what a queue change does
+        planner.invalidate_cache()  # what a queue change does
         planner.zmp_reference(0.0, 1001, DT)
 
     standing = WalkingController(WalkingControllerParams(mass=MASS), H, FEET, DT)

@@ -23,7 +23,7 @@ import time
 import mujoco
 import numpy as np
 
-from lerobot_tact.controllers.dcm_feedback import DcmFeedback, DcmFeedbackParams
+from lerobot_tact.controllers.dcm_feedback import DcmFeedbackParams
 from lerobot_tact.envs import names
 from lerobot_tact.envs.kaleido_box_env import KaleidoBoxEnv
 from lerobot_tact.envs.timing import DEFAULT_CONTROL_HZ
@@ -40,7 +40,7 @@ def survives(env: KaleidoBoxEnv, impulse: float, direction: tuple[float, float],
     box = m.jnt_qposadr[m.joint(names.BOX_JOINT).id]
     d.qpos[box : box + 3] = (3.0, 3.0, 0.5)  # on the floor, far away
     mujoco.mj_forward(m, d)
-    env.controller.walking.dcm_feedback = DcmFeedback(DcmFeedbackParams(enabled=dcm))
+    env.controller.walking.set_dcm_params(DcmFeedbackParams(enabled=dcm))
     pelvis = m.body(names.BASE_BODY).id
     force = impulse / PUSH_S * np.array([*direction, 0.0])
     push_steps = round(PUSH_S / 0.1)

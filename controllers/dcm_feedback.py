@@ -80,6 +80,8 @@ class DcmFeedback:
     ) -> np.ndarray:
         """``z_ctrl = z_plan + zmp_ff_gain * z_ref' + k_xi * (xi_meas - xi_plan)`` (no k_xi term when off).
 
+        :meth:`control_zmp_step` on arrays, with the reference ZMP velocity as the step over a unit period.
+
         Args:
             zmp_plan: Planned ZMP (2,) [m].
             zmp_ref_vel: Reference ZMP velocity (2,) [m/s].
@@ -89,12 +91,40 @@ class DcmFeedback:
         Returns:
             The control ZMP (2,) [m].
         """
-        p = self.params
-        return (
-            np.asarray(zmp_plan, dtype=float)
-            + p.zmp_ff_gain * np.asarray(zmp_ref_vel, dtype=float)
-            + p.gain * (np.asarray(xi_meas, dtype=float) - np.asarray(xi_plan, dtype=float))
+        return self.control_zmp_step(
+            np.asarray(zmp_plan, dtype=float),
+            np.asarray(zmp_ref_vel, dtype=float),
+            1.0,
+            np.asarray(xi_meas, dtype=float),
+            np.asarray(xi_plan, dtype=float),
         )
+
+    def control_zmp_step(
+        self,
+        zmp_plan: float | np.ndarray,
+        zmp_ref_step: float | np.ndarray,
+        dt: float,
+        xi_meas: float | np.ndarray,
+        xi_plan: float | np.ndarray,
+    ) -> float | np.ndarray:
+        """The feedback law, reference ZMP velocity as a step over ``dt``: the one copy of the formula.
+
+        ``z_ctrl = z_plan + zmp_ff_gain * (z_ref(t + dt) - z_ref(t)) / dt + gain * (xi_meas - xi_plan)``, on
+        floats (one axis: the walking layer's 500 Hz hot path calls it per axis) or elementwise on arrays
+        (:meth:`control_zmp`). ``gain`` is :attr:`DcmFeedbackParams.gain` (0 when the feedback is off).
+
+        Args:
+            zmp_plan: Planned ZMP [m].
+            zmp_ref_step: Reference ZMP step ``z_ref(t + dt) - z_ref(t)`` [m].
+            dt: The step's period [s] (> 0, not checked).
+            xi_meas: Measured DCM [m].
+            xi_plan: Planned DCM [m].
+
+        Returns:
+            The control ZMP [m], a float or an array like the inputs.
+        """
+        p = self.params
+        return zmp_plan + p.zmp_ff_gain * zmp_ref_step / dt + p.gain * (xi_meas - xi_plan)
 
 
 def com_acc_from_zmp(com_pos: np.ndarray, zmp: np.ndarray, omega: float) -> np.ndarray:

@@ -33,7 +33,7 @@ import numpy as np
 
 from lerobot_tact.errors import TactError
 
-__all__ = ["DampingGains", "FootDamping", "FootDampingParams", "measured_zmp"]
+__all__ = ["DampingGains", "FootDamping", "FootDampingParams", "check_wrenches", "measured_zmp", "zmp_of"]
 
 _SIDES = ("left", "right")
 _PHASES = ("double", "left_support", "right_support")
@@ -119,8 +119,20 @@ class FootDampingParams:
             )
 
 
-def _check_wrenches(name: str, wrenches) -> dict[str, list[float]]:
-    """Validate ``{side: (6,)}`` and return the wrenches as lists of floats (cheap: called every tick)."""
+def check_wrenches(name: str, wrenches) -> dict[str, list[float]]:
+    """Validate ``{side: (6,)}`` wrenches and return them as lists of 6 floats (cheap: called every tick).
+
+    Args:
+        name: The argument's name, for the error message.
+        wrenches: ``{'left': (6,), 'right': (6,)}`` in the sole frames (module convention) [N, N m].
+
+    Returns:
+        ``{side: [fx, fy, fz, tx, ty, tz]}`` floats, the input form of :func:`zmp_of`,
+        :meth:`FootDamping.step` and what :meth:`FootDamping.distribute` returns.
+
+    Raises:
+        TactError: If the keys are not exactly the two sides or a wrench is not a finite (6,) array.
+    """
     if not isinstance(wrenches, dict) or len(wrenches) != 2 or any(side not in wrenches for side in _SIDES):
         raise TactError(f"{name}={wrenches!r} is not allowed: expected a dict with exactly the keys {_SIDES}")
     out = {}
@@ -149,8 +161,14 @@ def _flat_feet(feet: dict) -> dict[str, tuple[float, float, float]]:
         ) from None
 
 
-def _zmp_of(wrenches: dict[str, list[float]], feet: dict, min_fz: float) -> tuple[float, float] | None:
-    """Measured ZMP from validated wrenches and ``{side: (x, y, yaw)}`` feet, None when unloaded."""
+def zmp_of(wrenches: dict[str, list[float]], feet: dict, min_fz: float) -> tuple[float, float] | None:
+    """:func:`measured_zmp` on floats (the hot path): ``(x, y)`` [m], or None when no foot is loaded.
+
+    Args:
+        wrenches: Wrenches as :func:`check_wrenches` returns them.
+        feet: ``{side: (x [m], y [m], yaw [rad])}`` sole poses (floats, not checked).
+        min_fz: Load threshold [N].
+    """
     sx = sy = sf = 0.0
     for side in _SIDES:
         _, _, fz, tx, ty, _ = wrenches[side]
@@ -176,7 +194,7 @@ def measured_zmp(wrenches: dict, feet: dict, min_fz: float = 10.0) -> np.ndarray
         feet: ``{side: (pos (2,) or (3,) [m], yaw [rad])}`` sole poses.
         min_fz: Load threshold [N].
     """
-    z = _zmp_of(_check_wrenches("wrenches", wrenches), _flat_feet(feet), min_fz)
+    z = zmp_of(check_wrenches("wrenches", wrenches), _flat_feet(feet), min_fz)
     return np.full(2, np.nan) if z is None else np.array(z)
 
 
@@ -203,6 +221,15 @@ class FootDamping:
         """Current offsets ``{side: (dz [m], droll [rad], dpitch [rad])}``."""
         return {side: np.array(x) for side, x in self._x.items()}
 
+    @property
+    def offset_floats(self) -> dict[str, list[float]]:
+        """:attr:`offsets` as ``{side: [dz, droll, dpitch]}`` floats, not copied (the hot path).
+
+        The dict itself is live (each :meth:`step` puts new per-side lists into it; it never mutates a
+        list): copy the dict, not the lists, to keep the offsets of one tick.
+        """
+        return self._x
+
     def update(self, phase: str, wrench_meas: dict, wrench_cmd: dict, dt: float) -> dict[str, np.ndarray]:
         """Integrate the admittance over one tick.
 
@@ -219,13 +246,21 @@ class FootDamping:
             raise TactError(f"phase={phase!r} is not allowed: expected one of {_PHASES}")
         if not (isinstance(dt, int | float) and dt > 0 and math.isfinite(dt)):
             raise TactError(f"dt={dt!r} is not allowed: it must be a finite number > 0 [s]")
-        meas = _check_wrenches("wrench_meas", wrench_meas)
-        cmd = _check_wrenches("wrench_cmd", wrench_cmd)
-        self._step(phase, meas, cmd, dt)
+        meas = check_wrenches("wrench_meas", wrench_meas)
+        cmd = check_wrenches("wrench_cmd", wrench_cmd)
+        self.step(phase, meas, cmd, dt)
         return self.offsets
 
-    def _step(self, phase: str, meas: dict[str, list[float]], cmd: dict[str, list[float]], dt: float) -> None:
-        """:meth:`update` on validated inputs (wrenches as lists of 6 floats)."""
+    def step(self, phase: str, meas: dict[str, list[float]], cmd: dict[str, list[float]], dt: float) -> None:
+        """:meth:`update` on validated inputs, returning nothing (the hot path; read :attr:`offset_floats`).
+
+        Args:
+            phase: ``'double'``, ``'left_support'`` or ``'right_support'`` (not checked: any other value
+                counts as right support).
+            meas: Measured wrenches as :func:`check_wrenches` returns them [N, N m].
+            cmd: Commanded wrenches, likewise (e.g. from :meth:`distribute`).
+            dt: Time step [s] (> 0, not checked).
+        """
         p = self.params
         ml, mr = meas["left"], meas["right"]
         if self._filt is None:
@@ -288,13 +323,25 @@ class FootDamping:
         if not 0.0 <= wl <= 1.0:
             raise TactError(f"support_weights['left']={wl!r} is not allowed: it must be in [0, 1]")
         fxy = (0.0, 0.0) if total_fxy is None else (float(total_fxy[0]), float(total_fxy[1]))
-        out = self._distribute(float(z_ctrl[0]), float(z_ctrl[1]), float(total_fz), fxy, _flat_feet(feet), wl)
+        out = self.distribute(float(z_ctrl[0]), float(z_ctrl[1]), float(total_fz), fxy, _flat_feet(feet), wl)
         return {side: np.array(w) for side, w in out.items()}
 
-    def _distribute(
+    def distribute(
         self, zx: float, zy: float, total_fz: float, fxy: tuple[float, float], feet: dict, wl: float
     ) -> dict[str, list[float]]:
-        """:meth:`distribute_wrench` on floats and ``{side: (x, y, yaw)}`` feet; returns lists of 6 floats."""
+        """:meth:`distribute_wrench` on floats, unchecked (the hot path).
+
+        Args:
+            zx: Desired ZMP x [m] (world frame).
+            zy: Desired ZMP y [m].
+            total_fz: Total vertical force [N].
+            fxy: Total horizontal force ``(fx, fy)`` [N] in the world frame.
+            feet: ``{side: (x [m], y [m], yaw [rad])}`` sole poses.
+            wl: Left foot's load share in [0, 1] (the right one carries ``1 - wl``).
+
+        Returns:
+            The commanded ``{side: [fx, fy, fz, tx, ty, tz]}`` floats in the sole frames [N, N m].
+        """
         p = self.params
         (xl, yl, yawl), (xr, yr, yawr) = feet["left"], feet["right"]
         wr = 1.0 - wl

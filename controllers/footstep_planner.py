@@ -228,7 +228,7 @@ class FootstepPlanner:
         self._feet = self._check_feet(feet)
         self._queue = []
         self._velocity = None
-        self._changed()
+        self.invalidate_cache()
 
     @property
     def feet(self) -> dict:
@@ -239,6 +239,11 @@ class FootstepPlanner:
     def queue(self) -> tuple[Footstep, ...]:
         """The queued footsteps, ongoing one first."""
         return tuple(self._queue)
+
+    @property
+    def queue_length(self) -> int:
+        """Number of queued footsteps, ongoing one included (``len(queue)`` without building the tuple)."""
+        return len(self._queue)
 
     @property
     def velocity_mode(self) -> bool:
@@ -263,7 +268,12 @@ class FootstepPlanner:
     def _flat(feet: dict) -> dict[str, tuple[float, float, float]]:
         return {side: (float(p[0]), float(p[1]), float(y)) for side, (p, y) in feet.items()}
 
-    def _changed(self) -> None:
+    def invalidate_cache(self) -> None:
+        """Drop the cached plan and ZMP reference grid; the next query rebuilds them.
+
+        Every queue change calls it; calling it otherwise changes no result, only the cost of the next
+        query (``benchmarks/bench_preview.py`` times the rebuild this way).
+        """
         self._plan_cache = None
         self._grid = None
 
@@ -365,7 +375,7 @@ class FootstepPlanner:
             side, start = _other(side), start + self.params.duration
         steps.append(self._make_step(side, mid, start))
         self._queue = steps
-        self._changed()
+        self.invalidate_cache()
         return tuple(steps)
 
     def set_velocity(self, vx: float, vy: float, wz: float, t_now: float) -> None:
@@ -415,7 +425,7 @@ class FootstepPlanner:
             mid = self._compose(mid, self.clamp_delta(delta, side))
             self._queue.append(self._make_step(side, mid, start))
             side, start = _other(side), start + p.duration
-        self._changed()
+        self.invalidate_cache()
 
     def stop(self, t_now: float) -> None:
         """Stop walking with the feet side by side.
@@ -436,7 +446,7 @@ class FootstepPlanner:
             last1, last2 = self._queue[-2], self._queue[-1]
             mid = self._mid_from_foot(last1.foot, (last1.pos, last1.yaw))
             self._queue[-1] = self._make_step(last2.foot, mid, last2.transit_start)
-            self._changed()
+            self.invalidate_cache()
             return
         ongoing = self._queue[0] if self._queue[0].transit_start <= t_now else None
         self._queue = [ongoing] if ongoing is not None else []
@@ -447,7 +457,7 @@ class FootstepPlanner:
             cur = self._feet[side]
             if np.linalg.norm(cur[0] - target[0]) > 1e-6 or abs(_wrap(cur[1] - target[1])) > 1e-6:
                 self._queue.append(self._make_step(side, mid, ongoing.transit_end))
-        self._changed()
+        self.invalidate_cache()
 
     def shift_pending(self, delta: np.ndarray, t_now: float) -> int:
         """Translate the queued footsteps that have not lifted off by ``t_now`` by ``delta`` (2,) [m].
@@ -473,7 +483,7 @@ class FootstepPlanner:
                 )
                 moved += 1
         if moved:
-            self._changed()
+            self.invalidate_cache()
         return moved
 
     def advance(self, t: float) -> list[Footstep]:
@@ -499,7 +509,7 @@ class FootstepPlanner:
                     mid = self._mid_from_foot(last.foot, (last.pos, last.yaw))
                     self._queue = [self._make_step(_other(last.foot), mid, t)]
                 self._fill_velocity_queue()
-            self._changed()
+            self.invalidate_cache()
         return popped
 
     # -------------------------------------------------------------------------------------------- queries
@@ -654,10 +664,14 @@ class FootstepPlanner:
         ``swing_height`` at mid-swing, zero velocity and acceleration at lift-off and touch-down), ``s`` the
         swing progress.
         """
-        return {side: (np.array([x, y, z]), yaw) for side, (x, y, z, yaw) in self._foot_poses(t).items()}
+        return {side: (np.array([x, y, z]), yaw) for side, (x, y, z, yaw) in self.foot_pose_floats(t).items()}
 
-    def _foot_poses(self, t: float) -> dict[str, tuple[float, float, float, float]]:
-        """:meth:`foot_poses` as ``{side: (x, y, z, yaw)}`` floats."""
+    def foot_pose_floats(self, t: float) -> dict[str, tuple[float, float, float, float]]:
+        """:meth:`foot_poses` as ``{side: (x [m], y [m], z [m], yaw [rad])}`` floats (the hot path).
+
+        Args:
+            t: Time [s].
+        """
         plan = self._plan()
         i = self._locate(t)
         if i < 0:

@@ -214,6 +214,21 @@ class PreviewController:
         return np.array(self._x)
 
     @property
+    def state_floats(self) -> list[list[float]]:
+        """The planned state as nested floats ``[[cx, cy], [vx, vy], [ax, ay]]`` [m, m/s, m/s^2], not copied.
+
+        The hot-path form of :attr:`state` (no array is built). Read-only: each :meth:`advance` and
+        :meth:`reset` replaces the lists, never mutates them, so a reference taken before an advance keeps
+        the old state.
+        """
+        return self._x
+
+    @property
+    def zmp_acc_factor(self) -> float:
+        """``C[2] = -h / g`` [s^2]: the cart-table ZMP of a state is ``c + zmp_acc_factor * c''`` [m]."""
+        return self._c2
+
+    @property
     def zmp(self) -> np.ndarray:
         """Cart-table ZMP of the current planned state (2,) [m]."""
         (cx, cy), _, (ax, ay) = self._x
@@ -260,7 +275,7 @@ class PreviewController:
             w = np.asarray(w, dtype=float)
             if w.ndim != 2 or w.shape[1] != 2 or w.shape[0] == 0:
                 raise TactError(f"zmp_ref_window has shape {w.shape}: expected (n, 2) with n >= 1")
-        x = self._advance(w)
+        x = self.advance(w)
         c2 = self._c2
         return PlannedState(
             com_pos=np.array(x[0]),
@@ -270,8 +285,16 @@ class PreviewController:
             zmp=np.array([x[0][0] + c2 * x[2][0], x[0][1] + c2 * x[2][1]]),
         )
 
-    def _advance(self, w: np.ndarray) -> list[list[float]]:
-        """:meth:`update` on a validated (n, 2) window; returns the new state as nested lists (3 x 2)."""
+    def advance(self, w: np.ndarray) -> list[list[float]]:
+        """:meth:`update` without the checks and the :class:`PlannedState`: the hot path.
+
+        Args:
+            w: Reference ZMP window (n, 2) [m], a float ``np.ndarray`` with n >= 1 (not checked; as in
+                :meth:`update`, a short window's last row is held and rows beyond N are ignored).
+
+        Returns:
+            The new planned state as :attr:`state_floats` (nested floats, 3 x 2).
+        """
         n = self._n
         if w.shape[0] >= n:
             fx, fy = (self._f @ w[:n]).tolist()

@@ -38,13 +38,14 @@ Choosing ``measured_com_tau`` (where the DCM correction lives), measured on pure
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from lerobot_tact.controllers.dcm_feedback import DcmFeedback, DcmFeedbackParams
-from lerobot_tact.controllers.foot_damping import FootDamping, FootDampingParams, _check_wrenches, _zmp_of
+from lerobot_tact.controllers.foot_damping import FootDamping, FootDampingParams, check_wrenches, zmp_of
 from lerobot_tact.controllers.footstep_planner import SIDES, Footstep, FootstepParams, FootstepPlanner
 from lerobot_tact.controllers.preview_control import PreviewController, PreviewControlParams
 from lerobot_tact.errors import TactError
@@ -96,6 +97,25 @@ class WalkingControllerParams:
             )
 
 
+@dataclass(slots=True)
+class _TickRecord:
+    """What one tick computed, as the floats and lists of the hot path (``WalkingTargets.diagnostics``)."""
+
+    zmp_ref: tuple[float, float]
+    zmp_plan: tuple[float, float]
+    zmp_ctrl: tuple[float, float]
+    zmp_meas: tuple[float, float] | None
+    dcm_plan: tuple[float, float]
+    dcm_meas: tuple[float, float]
+    com_plan: tuple[float, float, float]
+    phase: str
+    left_weight: float
+    feet_plan: dict[str, tuple[float, float, float, float]]
+    damping_offsets: dict[str, list[float]]
+    wrench_cmd: dict[str, list[float]]
+    wrench_meas: dict[str, list[float]]
+
+
 class WalkingTargets:
     """Output of one tick of the walking layer (read-only by convention).
 
@@ -115,37 +135,42 @@ class WalkingTargets:
             ``{side: (6,)}`` in the sole frames [N, N m].
     """
 
-    __slots__ = ("_diagnostics", "_raw", "com", "com_vel", "feet", "phase")
+    __slots__ = ("_diagnostics", "_record", "com", "com_vel", "feet", "phase")
 
-    def __init__(self, com: np.ndarray, com_vel: np.ndarray, feet: dict, phase: str, raw: tuple) -> None:
+    def __init__(
+        self, com: np.ndarray, com_vel: np.ndarray, feet: dict, phase: str, record: _TickRecord
+    ) -> None:
         self.com = com
         self.com_vel = com_vel
         self.feet = feet
         self.phase = phase
-        self._raw = raw
+        self._record = record
         self._diagnostics: dict | None = None
 
     @property
     def wrench_cmd(self) -> dict:
         """The commanded sole wrenches ``{side: (6,)}`` [N, N m] at ``t`` (sole frames), not copied."""
-        return self._raw[11]
+        return self._record.wrench_cmd
 
     @property
     def diagnostics(self) -> dict:
         """The diagnostics dict (see the class docstring), built once on first access."""
         if self._diagnostics is None:
-            zr, zp, zc, zm, xp, xm, cp, phase, wl, feet_plan, offsets, cmd, meas = self._raw
+            r = self._record
+            wl, offsets, cmd, meas = r.left_weight, r.damping_offsets, r.wrench_cmd, r.wrench_meas
             self._diagnostics = {
-                "zmp_ref": np.array(zr),
-                "zmp_plan": np.array(zp),
-                "zmp_ctrl": np.array(zc),
-                "zmp_meas": np.array(zm) if zm is not None else np.full(2, np.nan),
-                "dcm_plan": np.array(xp),
-                "dcm_meas": np.array(xm),
-                "com_plan": np.array(cp),
-                "phase": phase,
+                "zmp_ref": np.array(r.zmp_ref),
+                "zmp_plan": np.array(r.zmp_plan),
+                "zmp_ctrl": np.array(r.zmp_ctrl),
+                "zmp_meas": np.array(r.zmp_meas) if r.zmp_meas is not None else np.full(2, np.nan),
+                "dcm_plan": np.array(r.dcm_plan),
+                "dcm_meas": np.array(r.dcm_meas),
+                "com_plan": np.array(r.com_plan),
+                "phase": r.phase,
                 "support_weights": {"left": wl, "right": 1.0 - wl},
-                "feet_plan": {side: (np.array([x, y, z]), yaw) for side, (x, y, z, yaw) in feet_plan.items()},
+                "feet_plan": {
+                    side: (np.array([x, y, z]), yaw) for side, (x, y, z, yaw) in r.feet_plan.items()
+                },
                 "damping_offsets": {side: np.array(offsets[side]) for side in SIDES},
                 "wrench_cmd": {side: np.array(cmd[side]) for side in SIDES},
                 "wrench_meas": {side: np.array(meas[side]) for side in SIDES},
@@ -256,6 +281,17 @@ class WalkingController:
         """Whether footsteps are queued or velocity mode is on."""
         return self.planner.is_walking
 
+    def set_dcm_params(self, dcm: DcmFeedbackParams) -> None:
+        """Switch the DCM feedback gains from the next tick on (e.g. ``enabled=False``); all state is kept.
+
+        Args:
+            dcm: The new gains; :attr:`params` becomes a copy with them.
+        """
+        if not isinstance(dcm, DcmFeedbackParams):
+            raise TactError(f"dcm={dcm!r} is not allowed: expected a DcmFeedbackParams")
+        self.params = dataclasses.replace(self.params, dcm=dcm)
+        self.dcm_feedback = DcmFeedback(dcm)
+
     # ------------------------------------------------------------------------------------------- update
     def update(
         self,
@@ -295,16 +331,16 @@ class WalkingController:
                 f"com_meas={com_meas!r}, com_vel_meas={com_vel_meas!r} are not allowed: "
                 "expected finite (3,) arrays"
             )
-        meas = _check_wrenches("wrench_meas", wrench_meas)  # validate everything before changing any state
+        meas = check_wrenches("wrench_meas", wrench_meas)  # validate everything before changing any state
         w, ch, sh = self.omega, self._ch, self._sh
         planner, preview = self.planner, self.preview
 
         planner.advance(t)
         ref = planner.zmp_reference(t, self._n + 1, dt)
 
-        # Plan at t (the preview controller's current state; read directly, this is the hot path).
-        (cpx, cpy), (vpx, vpy), (apx, apy) = preview._x
-        c2 = preview._c2
+        # Plan at t: the preview controller's current state (its float form: this is the hot path).
+        (cpx, cpy), (vpx, vpy), (apx, apy) = preview.state_floats
+        c2 = preview.zmp_acc_factor
         mx, my, _ = cm
         mvx, mvy, _ = cv
         xpx, xpy = cpx + vpx / w, cpy + vpy / w
@@ -312,15 +348,13 @@ class WalkingController:
         z_ref = ref[0]
         zrx, zry = z_ref.tolist()
         zrx1, zry1 = ref[1].tolist()
-        # DcmFeedback.control_zmp's formula on floats (the hot path).
-        fb = self.dcm_feedback.params
+        dcm = self.dcm_feedback
         zpx, zpy = cpx + c2 * apx, cpy + c2 * apy
-        k_xi = fb.gain
-        zcx = zpx + fb.zmp_ff_gain * (zrx1 - zrx) / dt + k_xi * (xmx - xpx)
-        zcy = zpy + fb.zmp_ff_gain * (zry1 - zry) / dt + k_xi * (xmy - xpy)
+        zcx = dcm.control_zmp_step(zpx, zrx1 - zrx, dt, xmx, xpx)
+        zcy = dcm.control_zmp_step(zpy, zry1 - zry, dt, xmy, xpy)
 
         # Plan at t + dt; commanded CoM = plan + deviation flowed through the LIPM with z_ctrl - z_plan.
-        (px, py), (vx, vy), _ = preview._advance(ref[1:])
+        (px, py), (vx, vy), _ = preview.advance(ref[1:])
         (dpx, dpy), (dvx, dvy) = self._delta
         tau = self.params.measured_com_tau
         if tau != math.inf:
@@ -341,16 +375,16 @@ class WalkingController:
         # tick and the swing foot carries no load, so this is the same split as at t).
         phase = planner.phase(t)
         wl = planner.support_weights(t)["left"]
-        feet_plan = planner._foot_poses(t + dt)  # {side: (x, y, z, yaw)}
+        feet_plan = planner.foot_pose_floats(t + dt)  # {side: (x, y, z, yaw)}
         feet_xy = {side: (x, y, yaw) for side, (x, y, _, yaw) in feet_plan.items()}
         m = self.params.mass
         mw2 = m * w * w
         damping = self.damping
-        cmd = damping._distribute(
+        cmd = damping.distribute(
             zcx, zcy, m * self.params.gravity, (mw2 * (mx - zcx), mw2 * (my - zcy)), feet_xy, wl
         )
-        damping._step(phase, meas, cmd, dt)
-        offsets = damping._x
+        damping.step(phase, meas, cmd, dt)
+        offsets = damping.offset_floats
 
         # Feet targets at t + dt.
         feet = {}
@@ -359,11 +393,11 @@ class WalkingController:
             dz, droll, dpitch = offsets[side]
             feet[side] = (np.array([x, y, z + dz]), _rotation(yaw, droll, dpitch))
 
-        raw = (
+        record = _TickRecord(
             (zrx, zry),
             (zpx, zpy),
             (zcx, zcy),
-            _zmp_of(meas, feet_xy, self.params.damping.min_fz),
+            zmp_of(meas, feet_xy, self.params.damping.min_fz),
             (xpx, xpy),
             (xmx, xmy),
             (cpx, cpy, self.com_height),
@@ -374,4 +408,4 @@ class WalkingController:
             cmd,
             meas,
         )
-        return WalkingTargets(com, com_vel, feet, phase, raw)
+        return WalkingTargets(com, com_vel, feet, phase, record)

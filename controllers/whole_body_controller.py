@@ -378,7 +378,7 @@ class WholeBodyController:
         if integrated:
             com, com_vel = self._anchor(data, walking, com, com_vel)
         wrench = {_SIDE_NAME[s]: self._foot_wrench(data, s) for s in SIDES}
-        n_steps = len(walking.planner._queue)
+        n_steps = walking.planner.queue_length
         wt = walking.update(self._t, com, com_vel, wrench, dt)
         if integrated:
             self._reaim(walking, n_steps)
@@ -486,7 +486,7 @@ class WholeBodyController:
         if self._drift_at_walk is None:
             self._drift_at_walk = self._anchor_drift.copy()
             self._drift_corrected = np.zeros(2)
-        if len(walking.planner._queue) < n_steps_before:
+        if walking.planner.queue_length < n_steps_before:
             want = -(self._anchor_drift - self._drift_at_walk)
             walking.planner.shift_pending(want - self._drift_corrected, self._t)
             self._drift_corrected = want

@@ -94,3 +94,29 @@ def test_disabled_feedback_drops_only_the_dcm_term():
     assert off.params.gain == 0.0 and on.params.gain == 2.0
     with pytest.raises(TactError, match="enabled"):
         DcmFeedbackParams(enabled="no")
+
+
+def test_float_step_path_equals_the_array_path():
+    """``control_zmp_step`` (per-axis floats in the walking layer) is ``control_zmp`` on a step over dt."""
+    rng = np.random.default_rng(3)
+    dt = 0.002
+    for enabled in (True, False):
+        fb = DcmFeedback(DcmFeedbackParams(k_xi=2.5, zmp_ff_gain=0.03, enabled=enabled))
+        for _ in range(20):
+            z_plan, step, xi_meas, xi_plan = rng.normal(scale=0.1, size=(4, 2))
+            floats = [
+                fb.control_zmp_step(
+                    float(z_plan[i]), float(step[i]), dt, float(xi_meas[i]), float(xi_plan[i])
+                )
+                for i in range(2)
+            ]
+            assert all(isinstance(z, float) for z in floats)
+            np.testing.assert_array_equal(floats, fb.control_zmp_step(z_plan, step, dt, xi_meas, xi_plan))
+            np.testing.assert_allclose(
+                floats, fb.control_zmp(z_plan, step / dt, xi_meas, xi_plan), rtol=0, atol=1e-15
+            )
+            # A unit period makes the step a velocity: the array law bit for bit.
+            np.testing.assert_array_equal(
+                fb.control_zmp_step(z_plan, step, 1.0, xi_meas, xi_plan),
+                fb.control_zmp(z_plan, step, xi_meas, xi_plan),
+            )

@@ -7,7 +7,14 @@ import math
 import numpy as np
 import pytest
 
-from lerobot_tact.controllers.foot_damping import DampingGains, FootDamping, FootDampingParams, measured_zmp
+from lerobot_tact.controllers.foot_damping import (
+    DampingGains,
+    FootDamping,
+    FootDampingParams,
+    check_wrenches,
+    measured_zmp,
+    zmp_of,
+)
 from lerobot_tact.errors import TactError
 
 DT = 0.002
@@ -188,3 +195,29 @@ def test_measured_zmp_unloaded_is_nan():
         both(wrench(100.0, tx=0.0, ty=-2.0), wrench(0.0)), FEET
     )  # CoP 2 cm ahead of the left sole
     np.testing.assert_allclose(z, [0.02, 0.105])
+
+
+def test_float_paths_equal_the_checked_ones():
+    """The float paths (check_wrenches, zmp_of, distribute, step, offset_floats) equal the checked API."""
+    flat = {s: (float(p[0]), float(p[1]), float(y)) for s, (p, y) in FEET.items()}
+    meas = both(wrench(400.0, tx=3.0, ty=-5.0, fx=2.0), wrench(300.0, tx=-1.0, ty=2.0))
+    checked = check_wrenches("meas", meas)
+    assert checked == {s: meas[s].tolist() for s in meas}
+    np.testing.assert_array_equal(measured_zmp(meas, FEET), zmp_of(checked, flat, 10.0))
+    assert zmp_of(check_wrenches("w", both(wrench(1.0), wrench(0.0))), flat, 10.0) is None
+    with pytest.raises(TactError, match=r"meas\['right'\]"):
+        check_wrenches("meas", both(wrench(), np.zeros(5)))
+    a, b = FootDamping(FootDampingParams()), FootDamping(FootDampingParams())
+    z = np.array([0.03, 0.02])
+    cmd = a.distribute_wrench(z, MG, FEET, {"left": 0.7, "right": 0.3}, total_fxy=np.array([20.0, -10.0]))
+    cmd_floats = b.distribute(0.03, 0.02, MG, (20.0, -10.0), flat, 0.7)
+    for s in cmd:
+        np.testing.assert_array_equal(cmd[s], cmd_floats[s])
+    for phase in ("double", "left_support", "double", "right_support"):
+        off = a.update(phase, meas, cmd, DT)
+        live = b.offset_floats
+        b.step(phase, checked, cmd_floats, DT)
+        assert b.offset_floats is live  # the live dict: copy it to keep a tick's offsets
+        for s in off:
+            np.testing.assert_array_equal(off[s], b.offset_floats[s])
+            np.testing.assert_array_equal(b.offsets[s], b.offset_floats[s])

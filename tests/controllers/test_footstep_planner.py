@@ -267,3 +267,21 @@ def test_zmp_reference_cache_matches_direct_evaluation_every_tick():
         if k % 37 == 0 or k in (1499, 1500, 1501):
             np.testing.assert_allclose(window, planner.zmp_reference_at(t + DT * np.arange(1001)), atol=1e-12)
     assert not window.flags.writeable
+
+
+def test_float_poses_queue_length_and_cache_invalidation():
+    planner = make()
+    assert planner.queue_length == 0
+    steps = planner.walk_to(0.6, 0.0, 0.1, t_now=0.0)
+    assert planner.queue_length == len(steps) == len(planner.queue)
+    t_end = steps[-1].transit_end
+    for t in np.linspace(0.0, t_end + 0.5, 97):
+        floats = planner.foot_pose_floats(float(t))
+        for side, (pos, yaw) in planner.foot_poses(float(t)).items():
+            np.testing.assert_array_equal(pos, floats[side][:3])
+            assert yaw == floats[side][3]
+    window = planner.zmp_reference(0.5, 1001, DT).copy()
+    planner.invalidate_cache()
+    np.testing.assert_array_equal(planner.zmp_reference(0.5, 1001, DT), window)  # rebuilt, same values
+    planner.advance(steps[0].transit_end)
+    assert planner.queue_length == len(steps) - 1

@@ -180,3 +180,21 @@ def test_dcm_dynamics():
     z = xi0 - 0.01
     x, v = lipm_step(x0, v0, z, w, 0.5)
     np.testing.assert_allclose(dcm(x, v, w), z + (xi0 - z) * math.exp(w * 0.5), atol=1e-12)
+
+
+def test_advance_is_update_without_the_checks(params):
+    """The hot path: ``advance`` and ``state_floats`` give the state of ``update`` bit for bit."""
+    a, b = PreviewController(params), PreviewController(params)
+    a.reset(np.array([0.01, -0.02]))
+    b.reset(np.array([0.01, -0.02]))
+    windows = [np.linspace([0.0, 0.0], [0.1, 0.05], n) for n in (1000, 1200, 300)]
+    for w in windows:
+        before = a.state_floats
+        st = a.update(w)
+        x = b.advance(w)
+        assert x is b.state_floats and before is not a.state_floats  # replaced, not mutated
+        np.testing.assert_array_equal(np.array(x), np.stack([st.com_pos, st.com_vel, st.com_acc]))
+        np.testing.assert_array_equal(b.state, a.state)
+    assert a.zmp_acc_factor == pytest.approx(-H / params.gravity, rel=1e-15)
+    (cx, cy), _, (ax, ay) = a.state_floats
+    np.testing.assert_array_equal(a.zmp, [cx + a.zmp_acc_factor * ax, cy + a.zmp_acc_factor * ay])

@@ -208,3 +208,34 @@ def test_commands_and_is_walking():
         k += 1
         com = wc.update(k * DT, com, np.zeros(3), STAND, DT).com
     assert com[0] > 0.05
+
+
+def test_dcm_disabled_gives_the_planned_zmp_whatever_the_measurement():
+    """``DcmFeedbackParams(enabled=False, zmp_ff_gain=0)``: z_ctrl is the planned ZMP, whatever the DCM."""
+    off = make(dcm=DcmFeedbackParams(zmp_ff_gain=0.0, enabled=False))
+    on = make(dcm=DcmFeedbackParams(zmp_ff_gain=0.0))
+    off.walk_to(0.3, 0.0, 0.0, t_now=0.0)
+    on.walk_to(0.3, 0.0, 0.0, t_now=0.0)
+    com, vel = np.array([0.03, -0.02, H]), np.array([0.1, 0.05, 0.0])  # far from the plan
+    for k in range(800):
+        d_off = off.update(k * DT, com, vel, STAND, DT).diagnostics
+        d_on = on.update(k * DT, com, vel, STAND, DT).diagnostics
+        np.testing.assert_array_equal(d_off["zmp_ctrl"], d_off["zmp_plan"])
+        np.testing.assert_allclose(
+            d_on["zmp_ctrl"] - d_on["zmp_plan"], 2.0 * (d_on["dcm_meas"] - d_on["dcm_plan"]), atol=1e-12
+        )
+
+
+def test_set_dcm_params_switches_the_gains_and_keeps_the_state():
+    wc, ref = make(), make(dcm=DcmFeedbackParams(enabled=False))
+    com = np.array([0.01, 0.0, H])
+    for k in range(50):
+        wc.update(k * DT, com, np.zeros(3), STAND, DT)
+        ref.update(k * DT, com, np.zeros(3), STAND, DT)
+    wc.set_dcm_params(DcmFeedbackParams(enabled=False))
+    assert wc.params.dcm == DcmFeedbackParams(enabled=False) and wc.params.mass == MASS
+    np.testing.assert_array_equal(wc.preview.state, ref.preview.state)  # the plan was not restarted
+    d, d_ref = (c.update(50 * DT, com, np.zeros(3), STAND, DT).diagnostics for c in (wc, ref))
+    np.testing.assert_array_equal(d["zmp_ctrl"], d_ref["zmp_ctrl"])
+    with pytest.raises(TactError, match="dcm"):
+        wc.set_dcm_params("off")  # type: ignore[arg-type]
