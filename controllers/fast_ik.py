@@ -67,8 +67,8 @@ import mujoco
 import numpy as np
 from mink import SE3, SO3
 
+from lerobot_tact.controllers.ik_tasks import FRAME_TASKS, check_ik_model, ik_task
 from lerobot_tact.controllers.whole_body_ik import (
-    BASE_MODES,
     SIDES,
     IKParams,
     IKTargets,
@@ -76,6 +76,7 @@ from lerobot_tact.controllers.whole_body_ik import (
     posture_costs,
     velocity_limits,
 )
+from lerobot_tact.envs import names
 from lerobot_tact.errors import TactError
 
 __all__ = ["FastWholeBodyIK"]
@@ -114,11 +115,23 @@ else:
 
 _INF = 1e30  # daqp's infinity: a +-1e30 simple bound is no bound (free-base dofs, unlimited joints)
 
-# Slots of the batched frame tasks: the sole frame tasks, the relative frame tasks (root: the pelvis), then
-# the pelvis frame task, so that the site frames and the relative tasks are contiguous.
-_SOLE_TASKS = ("l_foot", "r_foot")
-_RELATIVE_TASKS = ("l_elbow", "r_elbow", "l_wrist", "r_wrist")
-_SLOTS = (*_SOLE_TASKS, *_RELATIVE_TASKS, "pelvis")
+# Slots of the batched frame tasks (ik_tasks.FRAME_TASKS, reordered): the world frame tasks of sites (the
+# soles), the relative frame tasks (root: the pelvis), then the pelvis frame task, so that the site frames and
+# the relative tasks are contiguous.
+_SOLE_TASKS = tuple(t.name for t in FRAME_TASKS if t.kind == "frame" and t.frame_type == "site")
+_RELATIVE_TASKS = tuple(t.name for t in FRAME_TASKS if t.kind == "relative")
+_BODY_TASKS = tuple(t for t in FRAME_TASKS if t.frame_type == "body")
+if (
+    len(_BODY_TASKS) != 1
+    or _BODY_TASKS[0].kind != "frame"
+    or _BODY_TASKS[0].frame != names.BASE_BODY
+    or any(t.frame_type != "site" for t in FRAME_TASKS if t.kind == "relative")
+):
+    raise TactError(
+        "FastWholeBodyIK needs the IK task table to hold site frame tasks, relative site tasks and one "
+        f"body frame task, on the base {names.BASE_BODY!r}; got {FRAME_TASKS}"
+    )
+_SLOTS = (*_SOLE_TASKS, *_RELATIVE_TASKS, _BODY_TASKS[0].name)
 _PELVIS_SLOT = len(_SLOTS) - 1
 
 
@@ -203,8 +216,6 @@ class FastWholeBodyIK:
     """
 
     LIMIT_GAIN = 0.95  # mink.ConfigurationLimit's default gain
-    FOOT_LM_DAMPING = 1.0  # lm_damping of WholeBodyIK's sole tasks
-    ARM_LM_DAMPING = 0.1  # lm_damping of WholeBodyIK's elbow and wrist tasks
 
     def __init__(
         self,
@@ -215,16 +226,9 @@ class FastWholeBodyIK:
         base_mode: str = "measured",
     ):
         self.params = p = IKParams() if params is None else params
-        if base_mode not in BASE_MODES:
-            raise TactError(f"base_mode must be one of {BASE_MODES}, got {base_mode!r}")
-        self.base_mode = base_mode
-        if model.body(1).name != "pelvis":
-            raise TactError(
-                f"the IK model's body 1 must be the robot base 'pelvis', got {model.body(1).name!r}"
-            )
         q_init = np.asarray(q_init, dtype=float)
-        if q_init.shape != (model.nq,):
-            raise TactError(f"q_init has shape {q_init.shape}, expected ({model.nq},)")
+        check_ik_model(model, q_init, base_mode)
+        self.base_mode = base_mode
         if not np.isfinite(q_init).all():
             raise TactError("q_init must be finite")
         if p.solver != "daqp":
@@ -251,11 +255,7 @@ class FastWholeBodyIK:
             return i
 
         self._pelvis = 1
-        site_of = {
-            f"{s}_{k}": site_id(f"{s}_{name}")
-            for s in SIDES
-            for k, name in (("foot", "sole"), ("elbow", "elbow"), ("wrist", "wrist"))
-        }
+        site_of = {t.name: site_id(t.frame) for t in FRAME_TASKS if t.frame_type == "site"}
         self._slot = {t: i for i, t in enumerate(_SLOTS)}
         self._site_ids = np.array([site_of[t] for t in _SLOTS[:_PELVIS_SLOT]], dtype=int)
         n_frame = len(_SLOTS)
@@ -308,22 +308,12 @@ class FastWholeBodyIK:
         self._W_frames = self._W[3:].reshape(n_frame, 6, nv)
         self._e = np.zeros(n_rows)
         self._e_frames = self._e[3:].reshape(n_frame, 6)
-        # (position cost, orientation cost, lm_damping) of each slot, as WholeBodyIK builds its mink tasks.
-        foot = (p.foot_position_cost, p.foot_orientation_cost, self.FOOT_LM_DAMPING)
-        wrist = (p.wrist_position_cost, p.wrist_orientation_cost, self.ARM_LM_DAMPING)
-        spec = {
-            "l_foot": foot,
-            "r_foot": foot,
-            "pelvis": (0.0, p.pelvis_orientation_cost, 0.0),
-            "l_elbow": (p.elbow_cost, 0.0, self.ARM_LM_DAMPING),
-            "r_elbow": (p.elbow_cost, 0.0, self.ARM_LM_DAMPING),
-            "l_wrist": wrist,
-            "r_wrist": wrist,
-        }
-        cost = np.array([[spec[t][0]] * 3 + [spec[t][1]] * 3 for t in _SLOTS])
+        # Per-axis costs and lm_damping of each slot, from the table WholeBodyIK builds its mink tasks from.
+        tasks = [ik_task(t) for t in _SLOTS]
+        cost = np.array([[t.costs(p)[0]] * 3 + [t.costs(p)[1]] * 3 for t in tasks])
         self._cost_col = cost[:, :, None].copy()
         self._neg_cost = -cost
-        self._lm_rows = np.r_[np.zeros(3), np.repeat([spec[t][2] for t in _SLOTS], 6)]  # per-row lm_damping
+        self._lm_rows = np.r_[np.zeros(3), np.repeat([t.lm_damping for t in tasks], 6)]  # per-row lm_damping
 
         # Posture task: free-joint dofs are skipped (mink.utils.get_freejoint_dims).
         free = [
@@ -405,11 +395,12 @@ class FastWholeBodyIK:
         self._posture_target = q.copy()
         self._forward()
 
-    def solve(self, base_qpos: np.ndarray, targets: IKTargets, dt: float) -> np.ndarray:
+    def solve(self, base_qpos: np.ndarray | None, targets: IKTargets, dt: float) -> np.ndarray:
         """One IK tick.
 
         Args:
-            base_qpos: (7,) simulated floating base (position, quaternion w x y z) to re-seed the IK with.
+            base_qpos: (7,) simulated floating base (position, quaternion w x y z) to re-seed the IK with
+                (``"measured"`` base mode); None in the ``"integrated"`` one.
             targets: this tick's targets.
             dt: control period [s].
 

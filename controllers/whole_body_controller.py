@@ -24,6 +24,7 @@ from lerobot_tact.errors import TactError
 
 from .admittance import AdmittanceParams, TactileAdmittance
 from .fast_ik import FastWholeBodyIK
+from .ik_tasks import IKBackend
 from .lag_filter import FirstOrderLag, RotationLag
 from .retargeting import ArmModel, ArmTarget, ArmTargets, Calibration, Retargeter
 from .target_limiter import TargetLimiter, TargetLimitParams, Workspace, torso_volume
@@ -33,7 +34,8 @@ from .whole_body_ik import BASE_MODES, IKParams, IKTargets, WholeBodyIK
 SIDES = ("l", "r")
 _SIDE_NAME = {"l": "left", "r": "right"}
 
-IK_BACKENDS = {"fast": FastWholeBodyIK, "mink": WholeBodyIK}
+IK_BACKENDS: dict[str, type[IKBackend]] = {"fast": FastWholeBodyIK, "mink": WholeBodyIK}
+"""``WholeBodyControllerParams.ik_backend`` -> IK class (both solve the QP of ``ik_tasks.FRAME_TASKS``)."""
 
 WALKING_MEASURED_COM_TAU = 0.2
 """``measured_com_tau`` [s] of the default walking parameters in the walking mode (``"integrated"`` base)."""
@@ -210,7 +212,7 @@ class WholeBodyController:
         self.retargeter = Retargeter(self.robot_arms, calibration, mirror=self.params.mirror)
         self.rest_action = self.retargeter.inverse_map(stand_arm_targets(ik_model, self.q_stand))
         ik_kwargs = {} if self.params.base_mode == "measured" else {"base_mode": self.params.base_mode}
-        self.ik = IK_BACKENDS[self.params.ik_backend](
+        self.ik: IKBackend = IK_BACKENDS[self.params.ik_backend](
             ik_model,
             self.q_stand,
             self.params.ik,

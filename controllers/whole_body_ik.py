@@ -25,17 +25,23 @@ import mink
 import mujoco
 import numpy as np
 
+from lerobot_tact.controllers.ik_tasks import BASE_MODES, FRAME_TASKS, check_ik_model
+from lerobot_tact.envs import names
+from lerobot_tact.envs.names import SIDES
 from lerobot_tact.errors import TactError
 
-SIDES = ("l", "r")
-
-BASE_MODES = ("measured", "integrated")
-"""How the IK's floating base evolves. ``"measured"``: re-seeded from the simulated base every tick, the QP's
-base velocity discarded (the default; the arms and standing balance were tuned with it). ``"integrated"``: the
-IK integrates its own base (mc_rtc's "control robot", as the authors' BaselineWalkingController does), so the
-joints get the whole correction the QP computes; needed for walking (with the measured base, the correction
-went into the base dofs and was thrown away, and the support leg sagged)."""
-
+__all__ = [
+    "BASE_MODES",
+    "JOINT_VELOCITY_LIMITS",
+    "SIDES",
+    "WAIST_JOINTS",
+    "IKParams",
+    "IKTargets",
+    "WholeBodyIK",
+    "limited_ranges",
+    "posture_costs",
+    "velocity_limits",
+]
 
 WAIST_JOINTS = ("waist_yaw", "waist_pitch")
 """Joints held by ``IKParams.waist_posture_cost``."""
@@ -237,6 +243,28 @@ class IKTargets:
         )
 
 
+def _mink_task(task, params: IKParams) -> mink.FrameTask | mink.RelativeFrameTask:
+    """The mink task of an :class:`~lerobot_tact.controllers.ik_tasks.IKFrameTask`."""
+    position_cost, orientation_cost = task.costs(params)
+    if task.kind == "relative":
+        return mink.RelativeFrameTask(
+            task.frame,
+            task.frame_type,
+            names.BASE_BODY,
+            "body",
+            position_cost=position_cost,
+            orientation_cost=orientation_cost,
+            lm_damping=task.lm_damping,
+        )
+    return mink.FrameTask(
+        task.frame,
+        task.frame_type,
+        position_cost=position_cost,
+        orientation_cost=orientation_cost,
+        lm_damping=task.lm_damping,
+    )
+
+
 def _se3(t: np.ndarray) -> mink.SE3:
     return mink.SE3.from_rotation_and_translation(mink.SO3.from_matrix(t[:3, :3]), t[:3, 3])
 
@@ -262,66 +290,21 @@ class WholeBodyIK:
         base_mode: str = "measured",
     ):
         self.params = IKParams() if params is None else params
-        if base_mode not in BASE_MODES:
-            raise TactError(f"base_mode must be one of {BASE_MODES}, got {base_mode!r}")
+        check_ik_model(model, q_init, base_mode)
         self.base_mode = base_mode
-        if model.body(1).name != "pelvis":
-            raise TactError(
-                f"the IK model's body 1 must be the robot base 'pelvis', got {model.body(1).name!r}"
-            )
-        if q_init.shape != (model.nq,):
-            raise TactError(f"q_init has shape {q_init.shape}, expected ({model.nq},)")
         self.model = model
         self.configuration = mink.Configuration(model, q_init.copy())
         p = self.params
         self.com_task = mink.ComTask(cost=p.com_cost)
-        self.foot_tasks = {
-            s: mink.FrameTask(
-                f"{s}_sole",
-                "site",
-                position_cost=p.foot_position_cost,
-                orientation_cost=p.foot_orientation_cost,
-                lm_damping=1.0,
-            )
-            for s in SIDES
-        }
-        self.pelvis_task = mink.FrameTask(
-            "pelvis", "body", position_cost=0.0, orientation_cost=p.pelvis_orientation_cost
-        )
-        self.elbow_tasks = {
-            s: mink.RelativeFrameTask(
-                f"{s}_elbow",
-                "site",
-                "pelvis",
-                "body",
-                position_cost=p.elbow_cost,
-                orientation_cost=0.0,
-                lm_damping=0.1,
-            )
-            for s in SIDES
-        }
-        self.wrist_tasks = {
-            s: mink.RelativeFrameTask(
-                f"{s}_wrist",
-                "site",
-                "pelvis",
-                "body",
-                position_cost=p.wrist_position_cost,
-                orientation_cost=p.wrist_orientation_cost,
-                lm_damping=0.1,
-            )
-            for s in SIDES
-        }
+        self.frame_tasks = {t.name: _mink_task(t, p) for t in FRAME_TASKS}
+        """The frame tasks of :data:`~lerobot_tact.controllers.ik_tasks.FRAME_TASKS`, by task name."""
+        self.foot_tasks = {s: self.frame_tasks[f"{s}_foot"] for s in SIDES}
+        self.pelvis_task = self.frame_tasks["pelvis"]
+        self.elbow_tasks = {s: self.frame_tasks[f"{s}_elbow"] for s in SIDES}
+        self.wrist_tasks = {s: self.frame_tasks[f"{s}_wrist"] for s in SIDES}
         self.posture_task = mink.PostureTask(model, cost=posture_costs(model, p))
         self.posture_task.set_target(q_init)
-        self.tasks = [
-            self.com_task,
-            *self.foot_tasks.values(),
-            self.pelvis_task,
-            *self.elbow_tasks.values(),
-            *self.wrist_tasks.values(),
-            self.posture_task,
-        ]
+        self.tasks = [self.com_task, *self.frame_tasks.values(), self.posture_task]
         limit_model = copy.copy(model)  # the ConfigurationLimit reads its ranges off the model
         limit_model.jnt_range[:] = limited_ranges(model, p)
         self.limits = [mink.ConfigurationLimit(limit_model)]
@@ -350,11 +333,12 @@ class WholeBodyIK:
         self.configuration.update(q.copy())
         self.posture_task.set_target(q)
 
-    def solve(self, base_qpos: np.ndarray, targets: IKTargets, dt: float) -> np.ndarray:
+    def solve(self, base_qpos: np.ndarray | None, targets: IKTargets, dt: float) -> np.ndarray:
         """One IK tick.
 
         Args:
-            base_qpos: (7,) simulated floating base (position, quaternion w x y z) to re-seed the IK with.
+            base_qpos: (7,) simulated floating base (position, quaternion w x y z) to re-seed the IK with
+                (``"measured"`` base mode); None in the ``"integrated"`` one.
             targets: this tick's targets.
             dt: control period [s].
 
