@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import copy
 import functools
+import inspect
 import math
-import numbers
 import os
 
 import gymnasium as gym
@@ -14,23 +14,23 @@ import numpy as np
 
 from lerobot_tact.controllers.admittance import AdmittanceParams
 from lerobot_tact.controllers.retargeting import Calibration
-from lerobot_tact.controllers.whole_body_controller import (
-    IK_BACKENDS,
-    WholeBodyController,
-    WholeBodyControllerParams,
-)
+from lerobot_tact.controllers.whole_body_controller import WholeBodyController, WholeBodyControllerParams
 from lerobot_tact.envs import gl_backend, names
+from lerobot_tact.envs.options import (  # noqa: F401  (FRAMEWORK_OPTION_PREFIX: re-exported)
+    BOX_POSITION_RANGE,
+    FRAMEWORK_OPTION_PREFIX,
+    OPTION_FIELDS,
+    RESET_OPTIONS,
+    EnvOptions,
+    check_reset_options,
+    options_table,
+)
 from lerobot_tact.envs.scene import (
     BOX_FRICTION_DRAW,
-    BOX_FRICTION_RANGE,
     BOX_MASS_DRAW,
-    BOX_MASS_RANGE,
     LIFT_BOX_WIDTHS,
-    SIZE_SCALE_RANGE,
     SPONGE_SOLREF,
     SPONGE_STIFFNESS_DRAW,
-    SPONGE_STIFFNESS_RANGE,
-    TEXTURES,
     SceneOptions,
     compile_scene,
     robot_only_model,
@@ -42,7 +42,6 @@ from lerobot_tact.envs.timing import (
     DEFAULT_CONTROL_HZ,
     ENV_DT,
     PHYSICS_DT,
-    check_control_hz,
     physics_steps_per_tick,
     ticks_per_step,
 )
@@ -55,10 +54,8 @@ from lerobot_tact.features import (
     ENV_PIXELS_KEY,
     ENV_STATE_KEY,
     ENV_TACTILE_KEY,
-    IMAGE_SHAPE,
     N_CELLS,
     STATE_DIM,
-    TACTILE_MODES,
     tactile_dim,
 )
 
@@ -67,9 +64,6 @@ CONTROL_DT = 1.0 / DEFAULT_CONTROL_HZ
 
 SETTLE_TIME = 0.3
 """Controller-only time after reset before the first observation [s], so the robot starts balanced."""
-
-BOX_POSITION_RANGE = (-0.2, 0.2)
-"""Range of the lateral box position p sampled when unset [m] (the paper's evaluation range)."""
 
 CARRY_WALK = (-1.0, 0.0, 0.0)
 """Carry: walk 1 m, relative (x, y, yaw) [m, m, rad]. Backwards: the table stands in front of the robot."""
@@ -102,32 +96,6 @@ not define a rotation: that wrist keeps its previous orientation command (``info
 
 TOUCH_MAX = 50.0
 """Upper bound of the touch intensity in the observation space [kPa] (the skin saturates below 40 kPa)."""
-
-RESET_OPTIONS = (
-    "box_position",
-    "size_scale",
-    "box_width",
-    "box_mass",
-    "box_friction",
-    "sponge_stiffness",
-    "texture",
-    "admittance",
-    "calibration",
-)
-
-_NUMERIC_OPTIONS = {
-    "box_position": (-0.3, 0.3, " [m]"),
-    "size_scale": (*SIZE_SCALE_RANGE, ""),
-    "box_width": (0.15, 0.50, " [m]"),
-    "box_mass": (*BOX_MASS_RANGE, " [kg]"),
-    "box_friction": (*BOX_FRICTION_RANGE, ""),
-    "sponge_stiffness": (*SPONGE_STIFFNESS_RANGE, ""),
-}
-"""Numeric reset options: (low, high, unit) of the allowed values."""
-
-FRAMEWORK_OPTION_PREFIX = "lerobot_"
-"""Reset options with this prefix are signals between LeRobot's own wrappers (``lerobot-eval`` passes
-``lerobot_new_rollout``); the env ignores them."""
 
 TASK_NAMES = ("reorient", "lift", "carry")
 
@@ -162,14 +130,14 @@ class KaleidoBoxEnv(gym.Env):
 
     Tasks (``task``):
 
-    - ``reorient`` (``KaleidoBoxReorient-v5``): tip the upright box (0.14 x 0.12 x 0.40 m, narrow across the
+    - ``reorient`` (``KaleidoBoxReorient-v6``): tip the upright box (0.14 x 0.12 x 0.40 m, narrow across the
       robot) sideways >= 80 deg onto one of its side faces, resting and still. Fails when it comes to rest on
       a wrong face (``wrong_face``: tipped forward or back), leaves the table or is lifted clear > 0.5 s, or
       the robot falls. Position-sensitive: an arm placed for a box a few cm off meets the box's near face
       instead of its side and tips it forward.
-    - ``lift`` (``KaleidoBoxLift-v5``): hold the fragile box >= 0.10 m above the table for 3 s. Fails when it
+    - ``lift`` (``KaleidoBoxLift-v6``): hold the fragile box >= 0.10 m above the table for 3 s. Fails when it
       is dropped or crushed (> 80 N for > 0.3 s), or the robot falls.
-    - ``carry`` (``KaleidoBoxCarry-v5``): lift, then keep holding while the env walks the robot 1 m back
+    - ``carry`` (``KaleidoBoxCarry-v6``): lift, then keep holding while the env walks the robot 1 m back
       (``CARRY_WALK``, once the box has been held up for ``CARRY_START_HOLD``); succeeds when the walk is over
       and the box is still held; fails as lift. The controller runs in its walking mode (``walking_mode``).
 
@@ -199,29 +167,16 @@ class KaleidoBoxEnv(gym.Env):
     ``TimeLimit`` of ``max_episode_steps``.
 
     ## Arguments
+    ``task`` and ``render_mode``, then the keyword arguments of ``EnvOptions``
+    (``lerobot_tact.envs.options``, where each is declared); those marked "reset option too" may also be
+    given to ``reset(options=...)``, where they hold for that episode (None or left out there: the
+    constructor's value).
+
     | argument | default | meaning |
     |---|---|---|
     | ``task`` | ``"reorient"`` | ``reorient``, ``lift`` or ``carry`` |
-    | ``tactile_mode`` | ``"touch_proximity"`` | or ``"touch"`` (163 values) |
-    | ``image_size`` | ``(96, 128)`` | head camera (H, W) |
-    | ``box_position`` | sampled U(-0.2, 0.2) | lateral box position p [m] (reset option too) |
-    | ``size_scale`` | 1.0 | box size scale, 0.92..1.08 (reset option too) |
-    | ``box_width`` | sampled from the paper's 0.21 / 0.27 / 0.44 m | lift box width [m] (reset option too) |
-    | ``box_mass`` | None: drawn, U(0.8, 1.2) (reorient), U(0.3, 0.5) (lift) | box mass [kg], 0.05..3 (reset |
-    | | | option too; ``scene.BOX_MASS_DRAW``) |
-    | ``box_friction`` | None: drawn, U(0.8, 1.2) | sponge friction coefficient, 0.3..1.5 (reset option too; |
-    | | | ``scene.BOX_FRICTION_DRAW``) |
-    | ``sponge_stiffness`` | None: drawn, log-U(0.7, 1.4) | scale of the sponge's contact stiffness, 0.5..2 |
-    | | | (reset option too; ``scene.SPONGE_STIFFNESS_DRAW``) |
-    | ``texture`` | ``"sponge"`` | ``sponge``, ``checker_yellow``, ``checker_red`` (reset option too) |
-    | ``admittance`` | True | tactile admittance on/off (reset option too) |
-    | ``calibration`` | HRC defaults | operator calibration: a ``Calibration`` or a JSON path (reset option) |
-    | ``render_size`` | (240, 320) | ``render()`` frame size |
-    | ``ik_backend`` | ``"fast"`` | ``fast`` (mink's QP from MuJoCo Jacobians, ~3x faster) or ``mink`` |
-    | ``walking_mode`` | None: on for ``carry`` | walking mode (``WALKING_MODE``): IK with its own |
-    | | | floating base, leg torque feedforward; off: IK re-seeded with the measured pelvis |
-    | ``control_hz`` | 500 | whole-body controller rate [Hz]: 500 (the paper's), 250, 100 or 50; the |
-    | | | physics stays at 500 Hz, each tick's joint targets are held until the next |
+    | ``render_mode`` | ``"rgb_array"`` | ``"rgb_array"`` or None |
+    <options table>
 
     ## Version history
     * v6 (every task): the IK holds the waist joints to 1.0 rad/s (``IKParams.waist_speed``; TALOS's 5.4
@@ -260,67 +215,38 @@ class KaleidoBoxEnv(gym.Env):
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": round(1 / ENV_DT)}
 
-    def __init__(
-        self,
-        task: str = "reorient",
-        render_mode: str | None = "rgb_array",
-        tactile_mode: str = "touch_proximity",
-        image_size: tuple[int, int] = IMAGE_SHAPE[:2],
-        box_position: float | None = None,
-        size_scale: float = 1.0,
-        box_width: float | None = None,
-        box_mass: float | None = None,
-        box_friction: float | None = None,
-        sponge_stiffness: float | None = None,
-        texture: str = "sponge",
-        admittance: bool = True,
-        calibration=None,
-        render_size: tuple[int, int] = (240, 320),
-        ik_backend: str = "fast",
-        walking_mode: bool | None = None,
-        control_hz: int = DEFAULT_CONTROL_HZ,
-    ):
-        control_hz = check_control_hz(control_hz)
-        if ik_backend not in IK_BACKENDS:
-            raise TactError(f"unknown ik_backend {ik_backend!r}; valid: {', '.join(IK_BACKENDS)}")
+    def __init__(self, task: str = "reorient", render_mode: str | None = "rgb_array", **options):
         if task not in TASK_NAMES:
             raise TactError(f"unknown task {task!r}; valid: {', '.join(TASK_NAMES)}")
-        if walking_mode not in (None, True, False):
-            raise TactError(f"walking_mode must be None, True or False, got {walking_mode!r}")
-        if tactile_mode not in TACTILE_MODES:
-            raise TactError(f"unknown tactile_mode {tactile_mode!r}; valid: {', '.join(TACTILE_MODES)}")
         if render_mode not in (None, "rgb_array"):
             raise TactError(f"unknown render_mode {render_mode!r}; valid: 'rgb_array' or None")
+        unknown = sorted(set(options) - set(OPTION_FIELDS))
+        if unknown:
+            raise TypeError(
+                f"KaleidoBoxEnv got unknown arguments {unknown}; valid: task, render_mode, "
+                + ", ".join(OPTION_FIELDS)
+            )
+        self.options = EnvOptions(**options)  # checked; control_hz an int, the sizes tuples of ints
+        o = self.options
         self.task_name = task
         self._box_kind = "reorient" if task == "reorient" else "lift"
-        self.ik_backend = ik_backend
-        self.walking_mode = task == "carry" if walking_mode is None else bool(walking_mode)
-        self.control_hz = control_hz
-        self._physics_per_tick = physics_steps_per_tick(control_hz)
-        self._ticks_per_step = ticks_per_step(control_hz)
+        self.ik_backend = o.ik_backend
+        self.walking_mode = task == "carry" if o.walking_mode is None else bool(o.walking_mode)
+        self.control_hz = o.control_hz
+        self._physics_per_tick = physics_steps_per_tick(o.control_hz)
+        self._ticks_per_step = ticks_per_step(o.control_hz)
         self.render_mode = render_mode
-        self.tactile_mode = tactile_mode
-        self.image_size = tuple(int(v) for v in image_size)
-        self.render_size = tuple(int(v) for v in render_size)
-        self._defaults = {
-            "box_position": box_position,
-            "size_scale": size_scale,
-            "box_width": box_width,
-            "box_mass": box_mass,
-            "box_friction": box_friction,
-            "sponge_stiffness": sponge_stiffness,
-            "texture": texture,
-            "admittance": admittance,
-            "calibration": calibration,
-        }
-        self._validate_options(self._defaults)
+        self.tactile_mode = o.tactile_mode
+        self.image_size = o.image_size
+        self.render_size = o.render_size
+        self._defaults = o.reset_defaults()
         self.task = LiftTask() if task in ("lift", "carry") else ReorientTask()
         self.task_description = self.task.description + (
             " Keep holding it while walking." if task == "carry" else ""
         )
         self.layout = default_skin_layout()
         h, w = self.image_size
-        n_tac = tactile_dim(tactile_mode)
+        n_tac = tactile_dim(self.tactile_mode)
         tac_high = np.concatenate([np.full(N_CELLS, TOUCH_MAX), np.ones(n_tac - N_CELLS)]).astype(np.float32)
         self.observation_space = gym.spaces.Dict(
             {
@@ -342,35 +268,10 @@ class KaleidoBoxEnv(gym.Env):
         self._walk_started = False
 
     # ------------------------------------------------------------------ options
-    @staticmethod
-    def _validate_options(opts: dict) -> None:
-        unknown = {k for k in opts if not k.startswith(FRAMEWORK_OPTION_PREFIX)} - set(RESET_OPTIONS)
-        if unknown:
-            raise TactError(f"unknown reset options {sorted(unknown)}; valid: {', '.join(RESET_OPTIONS)}")
-        for name, (lo, hi, unit) in _NUMERIC_OPTIONS.items():
-            v = opts.get(name)
-            if v is None:
-                continue
-            if isinstance(v, bool) or not isinstance(v, numbers.Real):
-                raise TactError(f"{name} = {v!r} ({type(v).__name__}); valid: a number in [{lo}, {hi}]{unit}")
-            if not (math.isfinite(v) and lo - 1e-9 <= v <= hi + 1e-9):
-                raise TactError(f"{name} {v}{unit} outside [{lo}, {hi}]")
-        tex = opts.get("texture")
-        if tex is not None and tex not in TEXTURES:
-            raise TactError(f"unknown texture {tex!r}; valid: {', '.join(TEXTURES)}")
-        adm = opts.get("admittance")
-        if adm is not None and not isinstance(adm, bool | np.bool_):
-            raise TactError(f"admittance = {adm!r} ({type(adm).__name__}); valid: True or False")
-        cal = opts.get("calibration")
-        if cal is not None and not isinstance(cal, Calibration | str | os.PathLike):
-            raise TactError(
-                f"calibration = {cal!r} ({type(cal).__name__}); valid: a Calibration, a JSON path or None"
-            )
-
     def _resolve_options(self, options: dict | None) -> dict:
         opts = dict(self._defaults)
         if options:
-            self._validate_options(options)
+            check_reset_options(options)
             opts.update({k: v for k, v in options.items() if v is not None and k in RESET_OPTIONS})
         rng = self.np_random
         if opts["box_position"] is None:
@@ -513,6 +414,17 @@ class KaleidoBoxEnv(gym.Env):
         r.update_scene(self.data, names.VIEWER_CAMERA)
         return r.render().copy()
 
+    def render_head(self) -> np.ndarray:
+        """The head camera's RGB frame (H, W, 3) uint8 at ``image_size``: the observation's ``pixels``.
+
+        Of the current state, without the skin's discs (as the policy sees it).
+        """
+        if self.model is None:
+            raise TactError("call reset() before render_head()")
+        r = self._renderer(self.image_size)
+        r.update_scene(self.data, names.HEAD_CAMERA, scene_option=self._head_option)
+        return r.render().copy()
+
     def close(self):
         """Free the renderers (OpenGL contexts)."""
         for r in self._renderers.values():
@@ -580,9 +492,7 @@ class KaleidoBoxEnv(gym.Env):
         d = self.data
         grips = [np.clip((d.qpos[a] - r[0]) / (r[1] - r[0]), 0.0, 1.0) for a, r in self._grip]
         state = np.concatenate([d.qpos[self._state_qadr], grips]).astype(np.float32)
-        r = self._renderer(self.image_size)
-        r.update_scene(d, names.HEAD_CAMERA, scene_option=self._head_option)
-        img = r.render().copy()
+        img = self.render_head()
         tactile = np.clip(
             self.skin.read(d, self.tactile_mode), 0.0, self.observation_space[ENV_TACTILE_KEY].high
         )
@@ -594,6 +504,21 @@ class KaleidoBoxEnv(gym.Env):
             if np.isscalar(v) and not isinstance(v, str):
                 out[k] = float(v)
         return out
+
+
+def _init_signature() -> inspect.Signature:
+    """``KaleidoBoxEnv.__init__``'s signature with the options spelled out (``help``, ``inspect``)."""
+    kw = inspect.Parameter.KEYWORD_ONLY
+    params = list(inspect.signature(KaleidoBoxEnv.__init__).parameters.values())[:-1]  # without **options
+    params += [
+        inspect.Parameter(f.name, kw, default=f.default, annotation=f.type) for f in OPTION_FIELDS.values()
+    ]
+    return inspect.Signature(params)
+
+
+KaleidoBoxEnv.__init__.__signature__ = _init_signature()
+if KaleidoBoxEnv.__doc__ is not None:  # None under python -OO
+    KaleidoBoxEnv.__doc__ = KaleidoBoxEnv.__doc__.replace("<options table>", "\n    ".join(options_table()))
 
 
 def _degenerate_rot6d(r: np.ndarray) -> bool:
