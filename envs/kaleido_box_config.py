@@ -1,6 +1,9 @@
 """LeRobot ``EnvConfig`` for the box envs, registered as ``kaleido_box``.
 
-Selected with ``lerobot-eval --env.type=kaleido_box``.
+Selected with ``lerobot-eval --env.type=kaleido_box``. Its fields are the env's options
+(``lerobot_tact.envs.options.EnvOptions``, with the same names and defaults; the image sizes as two fields
+each, :data:`SIZE_FIELDS`), the gym task and LeRobot's own (``fps``, ``episode_length``, the features);
+:attr:`KaleidoBoxEnvConfig.gym_kwargs` passes every env option on to ``gym.make``.
 """
 
 from __future__ import annotations
@@ -29,6 +32,18 @@ from lerobot_tact.features import (
     tactile_dim,
 )
 
+SIZE_FIELDS = {
+    "image_size": ("image_height", "image_width"),
+    "render_size": ("render_height", "render_width"),
+}
+"""Env options that are (height, width) pairs [px]: two int fields each here (``--env.image_height``)."""
+
+NOT_FROM_CONFIG = {
+    "task": "the config's ``task`` is the gym task (``gym_id``), which names the env's task",
+    "render_mode": "left at the env's default, ``rgb_array``: LeRobot's evaluation videos need its frames",
+}
+"""The env's constructor arguments that are not config fields of the same name, and why."""
+
 
 @EnvConfig.register_subclass("kaleido_box")
 @dataclass
@@ -44,13 +59,16 @@ class KaleidoBoxEnvConfig(EnvConfig):
     box_position: float | None = None  # lateral box position p [m]; None samples U(-0.2, 0.2) per episode
     size_scale: float = 1.0  # box size scale, 0.92..1.08
     box_width: float | None = None  # lift box width [m]; None samples 0.21/0.27/0.44
-    box_mass: float | None = None  # box mass [kg], 0.05..3; None: the task box's (reorient 1.0, lift 0.4)
+    box_mass: float | None = None  # box mass [kg], 0.05..3; None: drawn per episode (the env's BOX_MASS_DRAW)
+    box_friction: float | None = None  # sponge friction coefficient, 0.3..1.5; None: drawn U(0.8, 1.2)
+    sponge_stiffness: float | None = None  # sponge stiffness scale, 0.5..2; None: drawn log-U(0.7, 1.4)
     texture: str = "sponge"  # box texture: sponge, checker_yellow, checker_red
     admittance: bool = True  # tactile admittance in the controller
     calibration: str | None = None  # operator calibration JSON (None: HRC defaults)
     render_width: int = 320  # video frame width [px]
     render_height: int = 240  # video frame height [px]
     ik_backend: str = "fast"  # whole-body IK: fast (mink's QP from MuJoCo Jacobians) or mink
+    walking_mode: bool | None = None  # the controller's walking mode; None: on for carry only
     control_hz: int = DEFAULT_CONTROL_HZ  # whole-body controller rate [Hz]: 500 (the paper's), 250, 100, 50
     features: dict[str, PolicyFeature] = field(default_factory=dict)
     features_map: dict[str, str] = field(
@@ -92,19 +110,17 @@ class KaleidoBoxEnvConfig(EnvConfig):
 
     @property
     def gym_kwargs(self) -> dict:
-        """Keyword arguments LeRobot passes to ``gym.make``: this config's env options and episode length."""
-        return {
-            "tactile_mode": self.tactile_mode,
-            "image_size": (self.image_height, self.image_width),
-            "render_size": (self.render_height, self.render_width),
-            "box_position": self.box_position,
-            "size_scale": self.size_scale,
-            "box_width": self.box_width,
-            "box_mass": self.box_mass,
-            "texture": self.texture,
-            "admittance": self.admittance,
-            "calibration": self.calibration,
-            "ik_backend": self.ik_backend,
-            "control_hz": self.control_hz,
-            "max_episode_steps": self.episode_length,
-        }
+        """Keyword arguments LeRobot passes to ``gym.make``: every env option and the episode length.
+
+        One entry per field of ``EnvOptions``, from the config field of that name (or the two of
+        :data:`SIZE_FIELDS`), and ``max_episode_steps``.
+        """
+        # Imported here: the options module imports MuJoCo and the controllers, which importing the plugin
+        # (LeRobot does, for every command) should not.
+        from lerobot_tact.envs.options import OPTION_FIELDS
+
+        kwargs = {}
+        for name in OPTION_FIELDS:
+            pair = SIZE_FIELDS.get(name)
+            kwargs[name] = tuple(getattr(self, f) for f in pair) if pair else getattr(self, name)
+        return {**kwargs, "max_episode_steps": self.episode_length}
