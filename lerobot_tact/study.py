@@ -125,6 +125,18 @@ medium / large boxes (seen in training) and an unseen width between medium and s
 """
 
 
+BASELINE_OPTIONS = ("texture", "size_scale", "admittance")
+"""Reset options that every trial gives, besides its ``box_position``: the env's defaults (sponge, size 0 %,
+admittance on) unless its condition sets them, whatever the env was constructed with."""
+
+
+def trial_options(p: float, condition_options: dict) -> dict:
+    """A trial's reset options: the box at ``p`` [m], :data:`BASELINE_OPTIONS`, then the condition's."""
+    from lerobot_tact.envs.options import RESET_DEFAULTS
+
+    return {"box_position": float(p), **{k: RESET_DEFAULTS[k] for k in BASELINE_OPTIONS}, **condition_options}
+
+
 def task_conditions(task: str) -> tuple[str, ...]:
     """The keys of :data:`CONDITIONS` that belong to study ``task``, in their order."""
     return tuple(c for c, cond in CONDITIONS.items() if cond.task == task)
@@ -421,6 +433,29 @@ def episode_subset(episodes: list[dict], fraction: float, positions: Iterable[fl
     return sorted(out)
 
 
+@dataclasses.dataclass(frozen=True)
+class TrialJob:
+    """One trial for an evaluation worker (:meth:`Study.trial_job`; a local process or a Ray task).
+
+    Attributes:
+        checkpoint: the policy's checkpoint folder.
+        env_task: the gym task (``KaleidoBoxReorient-v6``).
+        trial: the trial (one of :func:`trials`).
+        options: the env's reset options of the trial (:func:`trial_options`).
+        max_episode_steps: the episode cap [env steps of 0.1 s].
+        preset: the preset's name, written into the trial's record.
+        control_hz: the env's whole-body controller rate [Hz].
+    """
+
+    checkpoint: str
+    env_task: str
+    trial: dict
+    options: dict
+    max_episode_steps: int
+    preset: str
+    control_hz: int
+
+
 # ---------------------------------------------------------------------------------------------------- stages
 class Study:
     """One study run under ``out`` (see the module docstring).
@@ -536,14 +571,18 @@ class Study:
             device=_device_name(_policy_device(checkpoint_dir(folder))),
         )
 
-    def _runs_to_train(self) -> list[tuple[str, int]]:
-        """The ``lerobot-train`` (run, seed) pairs not finished yet (Replay builds need no training)."""
+    def unfinished_runs(self, replay: bool = True) -> list[tuple[str, int]]:
+        """The (run, training seed) pairs not finished yet, seed after seed, in :func:`train_runs` order.
+
+        Args:
+            replay: include the Replay builds; False: only the ``lerobot-train`` runs.
+        """
         runs = train_runs(self.preset).items()
         return [
             (r, s)
             for s in self.preset.train_seeds
             for r, (policy, _) in runs
-            if POLICIES[policy] is not None and not self._finished(r, s)
+            if (replay or POLICIES[policy] is not None) and not self._finished(r, s)
         ]
 
     def _finished(self, run: str, train_seed: int) -> bool:
@@ -632,11 +671,18 @@ class Study:
             if i:  # also when stopped part way: the trials written so far and their time
                 self._time("eval", time.perf_counter() - t0, trials=i, jobs=self.jobs, device="cpu")
 
-    def trial_job(self, t: dict) -> tuple:
-        """The argument of the evaluation worker (``_run_trial``) for trial ``t`` (one of :func:`trials`)."""
+    def trial_job(self, t: dict) -> TrialJob:
+        """The evaluation worker's (``_run_trial``) job for trial ``t`` (one of :func:`trials`)."""
         p, cond = self.preset, CONDITIONS[t["condition"]]
-        ckpt = str(self.checkpoint(run_name(t["policy"], cond.data_fraction), t["train_seed"]))
-        return (ckpt, self.env_task, t, cond.options, p.max_episode_steps, p.name, p.control_hz)
+        return TrialJob(
+            checkpoint=str(self.checkpoint(run_name(t["policy"], cond.data_fraction), t["train_seed"])),
+            env_task=self.env_task,
+            trial=t,
+            options=trial_options(t["p"], cond.options),
+            max_episode_steps=p.max_episode_steps,
+            preset=p.name,
+            control_hz=p.control_hz,
+        )
 
     # -------------------------------------------------------------- report
     def timings(self) -> list[dict]:
@@ -683,7 +729,7 @@ class Study:
         bad = [s for s in stages if s not in STAGES]
         if bad:
             raise TactError(f"unknown stages {bad}; valid: {', '.join(STAGES)}")
-        if "train" in stages and self.preset.pretrained_backbone and self._runs_to_train():
+        if "train" in stages and self.preset.pretrained_backbone and self.unfinished_runs(replay=False):
             ensure_backbone_weights()  # offline: fail before the recording, not after it
         self._check_control_rate()
         self.out.mkdir(parents=True, exist_ok=True)
@@ -1166,22 +1212,31 @@ def cost_lines(timings: list[dict]) -> list[str]:
 _WORKER_CACHE: dict = {}
 
 
-def _run_trial(job: tuple) -> dict:
-    """Worker: load (once per process) the checkpoint and an env, run one trial."""
+def _run_trial(job: TrialJob) -> dict:
+    """Worker: load (once per process) the checkpoint and an env, run one trial; returns its record."""
     from lerobot_tact.evaluation import load_policy, make_env, run_trial
 
-    ckpt, task, t, options, max_steps, preset, control_hz = job
-    if _WORKER_CACHE.get("ckpt") != ckpt:
-        _WORKER_CACHE["ckpt"] = ckpt
-        _WORKER_CACHE["policy"] = load_policy(ckpt)
-    if _WORKER_CACHE.get("env_key") != (task, max_steps, control_hz):
-        _WORKER_CACHE["env_key"] = (task, max_steps, control_hz)
-        _WORKER_CACHE["env"] = make_env(task, max_episode_steps=max_steps, control_hz=control_hz)
-    opts = {"box_position": float(t["p"]), "texture": "sponge", "size_scale": 1.0, "admittance": True}
-    opts.update(options)
+    t = job.trial
+    if _WORKER_CACHE.get("ckpt") != job.checkpoint:
+        _WORKER_CACHE["ckpt"] = job.checkpoint
+        _WORKER_CACHE["policy"] = load_policy(job.checkpoint)
+    env_key = (job.env_task, job.max_episode_steps, job.control_hz)
+    if _WORKER_CACHE.get("env_key") != env_key:
+        _WORKER_CACHE["env_key"] = env_key
+        _WORKER_CACHE["env"] = make_env(
+            job.env_task, max_episode_steps=job.max_episode_steps, control_hz=job.control_hz
+        )
+    opts = dict(job.options)
     _seed_replay_per_training_seed(_WORKER_CACHE["policy"], int(t["train_seed"]))
     result = run_trial(_WORKER_CACHE["env"], _WORKER_CACHE["policy"], trial_seed(t), opts)
-    return {**t, "preset": preset, "env": task, "control_hz": control_hz, "options": opts, **result}
+    return {
+        **t,
+        "preset": job.preset,
+        "env": job.env_task,
+        "control_hz": job.control_hz,
+        "options": opts,
+        **result,
+    }
 
 
 def _seed_replay_per_training_seed(loaded, train_seed: int) -> None:

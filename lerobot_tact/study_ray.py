@@ -48,6 +48,7 @@ from lerobot_tact.study import (
     POLICIES,
     STAGES,
     Study,
+    TrialJob,
     _drop_torn_tail,
     _run_trial,
     run_name,
@@ -97,14 +98,16 @@ def train_resources(nodes: list[dict], train_cpus: int = TRAIN_CPUS) -> dict:
     return {"num_cpus": max(1, min(train_cpus, largest))}
 
 
-def eval_batches(study: Study, todo: list[dict], batch: int = EVAL_BATCH) -> list[tuple[tuple, list[tuple]]]:
+def eval_batches(
+    study: Study, todo: list[dict], batch: int = EVAL_BATCH
+) -> list[tuple[tuple, list[TrialJob]]]:
     """The evaluation tasks of ``todo``: ``((run, train_seed), jobs)``, each of one checkpoint, in plan order.
 
-    ``jobs`` are :meth:`Study.trial_job` tuples, at most ``batch`` of them.
+    ``jobs`` are :meth:`Study.trial_job`'s, at most ``batch`` of them.
     """
     if batch < 1:
         raise TactError(f"eval batch {batch} must be >= 1 trial")
-    by_ckpt: dict[tuple, list[tuple]] = defaultdict(list)
+    by_ckpt: dict[tuple, list[TrialJob]] = defaultdict(list)
     for t in todo:
         frac = CONDITIONS[t["condition"]].data_fraction
         by_ckpt[(run_name(t["policy"], frac), int(t["train_seed"]))].append(study.trial_job(t))
@@ -150,7 +153,7 @@ def _train_task(preset, out: str, run: str, train_seed: int) -> tuple[list[str],
     return logs, study.train_run(run, train_seed, die_with_parent=True)
 
 
-def _eval_task(out: str, jobs: list[tuple], *after) -> tuple[list[dict], float, str]:
+def _eval_task(out: str, jobs: list[TrialJob], *after) -> tuple[list[dict], float, str]:
     """Ray task: run one checkpoint's trials in order; returns their records, the wall time [s], the node.
 
     ``after``: the training task's result, only so that Ray starts this task once the checkpoint exists.
@@ -291,7 +294,7 @@ class RayStudy:
         """Submit a task per unfinished (run, training seed); returns their ObjectRefs by (run, seed)."""
         study, preset = self.study, self.study.preset
         runs = train_runs(preset)
-        todo = [(r, s) for s in preset.train_seeds for r in runs if not study._finished(r, s)]
+        todo = study.unfinished_runs()
         res = train_resources(self._ray.nodes(), self.train_cpus)
         skipped = len(preset.train_seeds) * len(runs) - len(todo)
         study.log(f"[ray] train: {len(todo)} tasks ({skipped} runs done, skipped); lerobot-train asks {res}")

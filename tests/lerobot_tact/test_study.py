@@ -17,6 +17,7 @@ from lerobot_tact.study import (
     PRESETS,
     Preset,
     Study,
+    TrialJob,
     episode_subset,
     markdown,
     replay_seed,
@@ -431,6 +432,26 @@ def test_trials_are_the_same_for_every_policy_and_replay_draws_anew_per_training
     # Replay's draw of demonstrations: another per training seed, reproducible.
     draws = {replay_seed(ts, s) for ts in TINY.train_seeds for s in set(env_seeds.values())}
     assert len(draws) == 4 and replay_seed(1000, 100) == replay_seed(1000, 100)
+
+
+def test_a_trial_job_names_its_checkpoint_env_and_options_and_the_runs_to_train_are_listed_once(tmp_path):
+    study = Study(TINY, tmp_path)
+    red = next(t for t in trials(TINY) if t["condition"] == "texture_checker_red" and t["policy"] == "tact")
+    job = study.trial_job(red)
+    assert job == TrialJob(
+        checkpoint=str(study.checkpoint("tact", red["train_seed"])),
+        env_task="KaleidoBoxReorient-v6",
+        trial=red,
+        options={"box_position": red["p"], "texture": "checker_red", "size_scale": 1.0, "admittance": True},
+        max_episode_steps=3,
+        preset="tiny",
+        control_hz=500,
+    )
+    assert list(job.options) == ["box_position", "texture", "size_scale", "admittance"]  # the records' order
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        job.preset = "other"
+    assert study.unfinished_runs() == [("tact", 1000), ("replay", 1000), ("tact", 1001), ("replay", 1001)]
+    assert study.unfinished_runs(replay=False) == [("tact", 1000), ("tact", 1001)]
 
 
 def test_presets_train_three_seeds_and_cover_the_papers_six_conditions():

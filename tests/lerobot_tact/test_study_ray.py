@@ -74,10 +74,10 @@ def test_evaluation_tasks_hold_one_checkpoints_trials_in_plan_order(tmp_path):
         (k, n) for k in [("tact", 1000), ("tact", 1001), ("replay", 1000), ("replay", 1001)] for n in (3, 1)
     ]
     jobs = [j for _, js in batches for j in js]
-    assert [j[2] for j in jobs] == plan  # every trial once, in the plan's order
-    assert all(j == study.trial_job(j[2]) for j in jobs)
+    assert [j.trial for j in jobs] == plan  # every trial once, in the plan's order
+    assert all(j == study.trial_job(j.trial) for j in jobs)
     for (run, seed), js in batches:
-        assert {j[0] for j in js} == {str(study.checkpoint(run, seed))}
+        assert {j.checkpoint for j in js} == {str(study.checkpoint(run, seed))}
     assert len(eval_batches(study, plan)) == 4 and EVAL_BATCH >= 4
     with pytest.raises(TactError, match="eval batch 0 must be >= 1"):
         eval_batches(study, plan, batch=0)
