@@ -21,10 +21,11 @@ import numpy as np
 
 from lerobot_tact.controllers.fast_ik import FastWholeBodyIK
 from lerobot_tact.controllers.whole_body_ik import IKTargets, WholeBodyIK
+from lerobot_tact.envs import names
 from lerobot_tact.envs.scene import robot_only_model
 
 DT = 0.002
-GRIPPERS = {"l": "l_gripper", "r": "r_gripper"}
+GRIPPERS = names.GRIPPER_JOINT
 
 
 def target_sequence(model: mujoco.MjModel, q0: np.ndarray, n: int) -> list[IKTargets]:

@@ -34,6 +34,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike
 
+from lerobot_tact.envs import names
 from lerobot_tact.errors import TactError
 
 from .lag_filter import FirstOrderLag
@@ -216,7 +217,7 @@ class TactileAdmittance:
     def _weights(
         self, side: str, segment: str, point: np.ndarray, arm_points: Mapping[str, ArrayLike] | None
     ) -> tuple[tuple[str, float], ...]:
-        elbow, wrist = f"{side}_elbow", f"{side}_wrist"
+        elbow, wrist = names.ELBOW_SITES[side], names.WRIST_SITES[side]
         if segment == "wrist":
             return ((wrist, 1.0),)
         if segment == "upper_arm":

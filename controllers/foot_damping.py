@@ -31,11 +31,12 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from lerobot_tact.envs.names import SIDE_KEYS
 from lerobot_tact.errors import TactError
 
 __all__ = ["DampingGains", "FootDamping", "FootDampingParams", "check_wrenches", "measured_zmp", "zmp_of"]
 
-_SIDES = ("left", "right")
+_SIDES = SIDE_KEYS  # the wrench dicts' keys
 _PHASES = ("double", "left_support", "right_support")
 
 

@@ -22,12 +22,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from lerobot_tact.envs.names import SIDE_KEYS
 from lerobot_tact.errors import TactError
 
 __all__ = ["SIDES", "Footstep", "FootstepParams", "FootstepPlanner", "PHASES"]
 
-SIDES = ("left", "right")
-"""Foot names."""
+SIDES = SIDE_KEYS
+"""Foot names ``('left', 'right')`` (``lerobot_tact.envs.names.SIDE_KEYS``)."""
 
 PHASES = ("double", "left_support", "right_support")
 """Support phases returned by :meth:`FootstepPlanner.phase`."""

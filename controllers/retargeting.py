@@ -42,6 +42,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 from scipy.optimize import least_squares
 
+from lerobot_tact.envs import names
 from lerobot_tact.errors import TactError
 from lerobot_tact.features import (
     ACT_L_ELBOW,
@@ -63,14 +64,15 @@ from .rotations import (
     rot6d_from_matrix,
 )
 
-SIDES = ("left", "right")
-"""Arm sides, the keys of every per-side mapping in this module."""
+SIDES = names.SIDE_KEYS
+"""Arm sides ``('left', 'right')``, the keys of every per-side mapping in this module."""
 
-SIDE_PREFIX = {"left": "l", "right": "r"}
-"""Prefix of a side in feature, target and patch names."""
+SIDE_PREFIX = names.SIDE_PREFIXES
+"""Prefix of a side in feature, target and patch names (``'left'`` -> ``'l'``)."""
 
-TARGET_NAMES = ("l_elbow", "l_wrist", "r_elbow", "r_wrist")
-"""Names of the four position IK targets (keys of ``ArmTargets.positions()`` and of admittance shifts)."""
+TARGET_NAMES = names.ARM_TARGET_SITES
+"""Names of the four position IK targets (keys of ``ArmTargets.positions()`` and of admittance shifts): the
+elbow and wrist sites."""
 
 POSTURES = ("forward", "sideways", "up")
 """The three calibration postures (straight arm), in the order of the aligned axes x, +-y, z."""
@@ -502,11 +504,12 @@ class ArmTargets:
 
     def positions(self) -> dict[str, np.ndarray]:
         """Position targets by name (``TARGET_NAMES``), each (..., 3) [m] in the robot waist frame."""
-        return {
-            f"{SIDE_PREFIX[s]}_{part}": getattr(self.side(s), part)
-            for s in SIDES
-            for part in ("elbow", "wrist")
-        }
+        out = {}
+        for s in SIDES:
+            p, t = SIDE_PREFIX[s], self.side(s)
+            out[names.ELBOW_SITES[p]] = t.elbow
+            out[names.WRIST_SITES[p]] = t.wrist
+        return out
 
     def shifted(self, shifts: Mapping[str, ArrayLike]) -> ArmTargets:
         """Copy with position offsets added, e.g. the admittance shifts.
@@ -526,8 +529,8 @@ class ArmTargets:
             t = self.side(s)
             p = SIDE_PREFIX[s]
             sides[s] = ArmTarget(
-                elbow=t.elbow + np.asarray(shifts.get(f"{p}_elbow", 0.0), dtype=float),
-                wrist=t.wrist + np.asarray(shifts.get(f"{p}_wrist", 0.0), dtype=float),
+                elbow=t.elbow + np.asarray(shifts.get(names.ELBOW_SITES[p], 0.0), dtype=float),
+                wrist=t.wrist + np.asarray(shifts.get(names.WRIST_SITES[p], 0.0), dtype=float),
                 wrist_rot=t.wrist_rot,
                 gripper_opening=t.gripper_opening,
             )

@@ -49,10 +49,11 @@ import mujoco
 import numpy as np
 from numpy.typing import ArrayLike
 
+from lerobot_tact.envs import names
 from lerobot_tact.errors import TactError
 
-TARGET_NAMES = ("l_elbow", "l_wrist", "r_elbow", "r_wrist")
-"""Row order of the (4, 3) position targets the limiter works on."""
+TARGET_NAMES = names.ARM_TARGET_SITES
+"""Row order of the (4, 3) position targets the limiter works on (l_elbow, l_wrist, r_elbow, r_wrist)."""
 
 TALOS_WRIST_SPEED = 1.76
 """Slowest wrist joint of TALOS (arm_6/7, talos_description) [rad/s]."""
@@ -227,13 +228,15 @@ def torso_volume(model: mujoco.MjModel, q: np.ndarray, margin: float) -> tuple[n
         q: (nq,) configuration (the rest posture: the torso upright on the pelvis).
         margin: clearance added on every side [m].
     """
-    gid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, "torso")
+    gid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, names.TORSO_GEOM)
     if gid < 0 or model.geom_type[gid] != mujoco.mjtGeom.mjGEOM_BOX:
-        raise TactError("the robot model needs a box geom 'torso' for the arm targets' torso clearance")
+        raise TactError(
+            f"the robot model needs a box geom {names.TORSO_GEOM!r} for the arm targets' torso clearance"
+        )
     data = mujoco.MjData(model)
     data.qpos[:] = q
     mujoco.mj_kinematics(model, data)
-    pel = data.body("pelvis")
+    pel = data.body(names.BASE_BODY)
     R = pel.xmat.reshape(3, 3)
     Rg = R.T @ data.geom_xmat[gid].reshape(3, 3)
     centre = R.T @ (data.geom_xpos[gid] - pel.xpos)

@@ -46,8 +46,9 @@ import numpy as np
 
 from lerobot_tact.controllers.dcm_feedback import DcmFeedback, DcmFeedbackParams
 from lerobot_tact.controllers.foot_damping import FootDamping, FootDampingParams, check_wrenches, zmp_of
-from lerobot_tact.controllers.footstep_planner import SIDES, Footstep, FootstepParams, FootstepPlanner
+from lerobot_tact.controllers.footstep_planner import Footstep, FootstepParams, FootstepPlanner
 from lerobot_tact.controllers.preview_control import PreviewController, PreviewControlParams
+from lerobot_tact.envs.names import SIDE_KEYS as SIDES
 from lerobot_tact.errors import TactError
 
 __all__ = ["WalkingController", "WalkingControllerParams", "WalkingTargets"]

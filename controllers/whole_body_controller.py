@@ -20,6 +20,9 @@ import dataclasses
 import mujoco
 import numpy as np
 
+from lerobot_tact.envs import names
+from lerobot_tact.envs.names import SIDE_NAMES as _SIDE_NAME
+from lerobot_tact.envs.names import SIDES
 from lerobot_tact.errors import TactError
 
 from .admittance import AdmittanceParams, TactileAdmittance
@@ -30,9 +33,6 @@ from .retargeting import ArmModel, ArmTarget, ArmTargets, Calibration, Retargete
 from .target_limiter import TargetLimiter, TargetLimitParams, Workspace, torso_volume
 from .walking_controller import WalkingController, WalkingControllerParams
 from .whole_body_ik import BASE_MODES, IKParams, IKTargets, WholeBodyIK
-
-SIDES = ("l", "r")
-_SIDE_NAME = {"l": "left", "r": "right"}
 
 IK_BACKENDS: dict[str, type[IKBackend]] = {"fast": FastWholeBodyIK, "mink": WholeBodyIK}
 """``WholeBodyControllerParams.ik_backend`` -> IK class (both solve the QP of ``ik_tasks.FRAME_TASKS``)."""
@@ -122,7 +122,7 @@ def _posed(model: mujoco.MjModel, q: np.ndarray):
     data = mujoco.MjData(model)
     data.qpos[:] = q
     mujoco.mj_kinematics(model, data)
-    pel = data.body("pelvis")
+    pel = data.body(names.BASE_BODY)
     return data, pel, pel.xmat.reshape(3, 3)
 
 
@@ -131,10 +131,10 @@ def robot_arm_models(model: mujoco.MjModel, q_stand: np.ndarray) -> dict[str, Ar
     data, pel, R = _posed(model, q_stand)
     arms = {}
     for s in SIDES:
-        shoulder = R.T @ (data.body(f"{s}_shoulder_pitch_link").xpos - pel.xpos)
-        elbow = data.site(f"{s}_elbow").xpos
-        wrist = data.site(f"{s}_wrist").xpos
-        upper = float(np.linalg.norm(elbow - data.body(f"{s}_shoulder_pitch_link").xpos))
+        shoulder = R.T @ (data.body(names.SHOULDER_BODIES[s]).xpos - pel.xpos)
+        elbow = data.site(names.ELBOW_SITES[s]).xpos
+        wrist = data.site(names.WRIST_SITES[s]).xpos
+        upper = float(np.linalg.norm(elbow - data.body(names.SHOULDER_BODIES[s]).xpos))
         fore = float(np.linalg.norm(wrist - elbow))
         arms[_SIDE_NAME[s]] = ArmModel(shoulder=tuple(shoulder), upper_arm_length=upper, forearm_length=fore)
     return arms
@@ -159,9 +159,9 @@ def arm_workspaces(
     shoulders = []
     for pitch in waist_pitch_range:
         q = q_stand.copy()
-        q[model.jnt_qposadr[model.joint("waist_pitch").id]] = pitch
+        q[model.jnt_qposadr[model.joint(names.WAIST_PITCH_JOINT).id]] = pitch
         data, pel, R = _posed(model, q)
-        shoulders.append({s: R.T @ (data.body(f"{s}_shoulder_pitch_link").xpos - pel.xpos) for s in SIDES})
+        shoulders.append({s: R.T @ (data.body(names.SHOULDER_BODIES[s]).xpos - pel.xpos) for s in SIDES})
     out = []
     for s in SIDES:
         arm = arms[_SIDE_NAME[s]]
@@ -176,9 +176,9 @@ def stand_arm_targets(model: mujoco.MjModel, q_stand: np.ndarray) -> ArmTargets:
     sides = {}
     for s in SIDES:
         sides[_SIDE_NAME[s]] = ArmTarget(
-            elbow=R.T @ (data.site(f"{s}_elbow").xpos - pel.xpos),
-            wrist=R.T @ (data.site(f"{s}_wrist").xpos - pel.xpos),
-            wrist_rot=R.T @ data.site(f"{s}_wrist").xmat.reshape(3, 3) @ WRIST_FRAME_OFFSET.T,
+            elbow=R.T @ (data.site(names.ELBOW_SITES[s]).xpos - pel.xpos),
+            wrist=R.T @ (data.site(names.WRIST_SITES[s]).xpos - pel.xpos),
+            wrist_rot=R.T @ data.site(names.WRIST_SITES[s]).xmat.reshape(3, 3) @ WRIST_FRAME_OFFSET.T,
             gripper_opening=np.array(1.0),
         )
     return ArmTargets(**sides)
@@ -216,7 +216,7 @@ class WholeBodyController:
             ik_model,
             self.q_stand,
             self.params.ik,
-            gripper_joints={s: f"{s}_gripper" for s in SIDES},
+            gripper_joints=dict(names.GRIPPER_JOINT),
             **ik_kwargs,
         )
         self.admittance = TactileAdmittance(self.params.admittance)
@@ -240,13 +240,9 @@ class WholeBodyController:
                 for a in range(sim_model.nu)
             ]
         )
-        self._base_qadr = sim_model.jnt_qposadr[sim_model.joint("root").id]
+        self._base_qadr = sim_model.jnt_qposadr[sim_model.joint(names.BASE_JOINT).id]
         if self.params.leg_feedforward:
-            legs = [
-                a
-                for a in range(sim_model.nu)
-                if any(k in sim_model.actuator(a).name for k in ("hip", "knee", "ankle"))
-            ]
+            legs = [a for a in range(sim_model.nu) if sim_model.actuator(a).name in names.LEG_JOINTS]
             for a in legs:
                 if (
                     sim_model.actuator_trntype[a] != mujoco.mjtTrn.mjTRN_JOINT
@@ -260,15 +256,15 @@ class WholeBodyController:
             self._ff_inv_kp = 1.0 / (sim_model.actuator_gainprm[legs, 0] * sim_model.actuator_gear[legs, 0])
             self._ff_jac = np.zeros((3, sim_model.nv)), np.zeros((3, sim_model.nv))
             self._ff_bias = np.zeros(sim_model.nv)
-        self._pelvis = sim_model.body("pelvis").id
-        sole_geom = ik_model.geom("l_sole")
+        self._pelvis = sim_model.body(names.BASE_BODY).id
+        sole_geom = ik_model.geom(names.SOLE_GEOMS[SIDES[0]])
         self._sole_half = ik_model.geom_size[sole_geom.id][:2].copy()  # sole rectangle half sizes [m]
         self._ft = {
             s: (
-                sim_model.sensor(f"{s}_ankle_force").adr[0],
-                sim_model.sensor(f"{s}_ankle_torque").adr[0],
-                sim_model.site(f"{s}_ankle_ft").id,
-                sim_model.site(f"{s}_sole").id,
+                sim_model.sensor(names.ANKLE_FORCE_SENSORS[s]).adr[0],
+                sim_model.sensor(names.ANKLE_TORQUE_SENSORS[s]).adr[0],
+                sim_model.site(names.ANKLE_FT_SITES[s]).id,
+                sim_model.site(names.SOLE_SITES[s]).id,
             )
             for s in SIDES
         }
@@ -276,7 +272,7 @@ class WholeBodyController:
         self._anchor_drift = np.zeros(2)
         self._drift_at_walk: np.ndarray | None = None
         self._drift_corrected = np.zeros(2)
-        self._shifts = {name: np.zeros(3) for name in ("l_elbow", "l_wrist", "r_elbow", "r_wrist")}
+        self._shifts = {name: np.zeros(3) for name in names.ARM_TARGET_SITES}
         self._targets: ArmTargets | None = None
         self._t = 0.0
         self._next_admittance = 0.0
@@ -296,8 +292,9 @@ class WholeBodyController:
         mujoco.mj_comPos(self.ik_model, ik_data)
         feet = {}
         for s in SIDES:
-            R = ik_data.site(f"{s}_sole").xmat.reshape(3, 3)
-            feet[_SIDE_NAME[s]] = (ik_data.site(f"{s}_sole").xpos.copy(), float(np.arctan2(R[1, 0], R[0, 0])))
+            sole = ik_data.site(names.SOLE_SITES[s])
+            R = sole.xmat.reshape(3, 3)
+            feet[_SIDE_NAME[s]] = (sole.xpos.copy(), float(np.arctan2(R[1, 0], R[0, 0])))
         com = ik_data.subtree_com[1].copy()
         wp = self.params.walking
         if wp is None:
@@ -367,10 +364,10 @@ class WholeBodyController:
                 for p, w in self.skin.patch_wrenches(data).items()
                 if w.pressure > 0
             }
-            points = {f"{s}_{k}": data.site(f"{s}_{k}").xpos for s in SIDES for k in ("elbow", "wrist")}
+            points = {site: data.site(site).xpos for site in names.ARM_TARGET_SITES}
             self._shifts = self.admittance.update(wrenches, self.params.admittance_period, points, R_pel.T)
-        elbows = {s: pos[2 * i] + self._shifts[f"{s}_elbow"] for i, s in enumerate(SIDES)}
-        wrists = {s: pos[2 * i + 1] + self._shifts[f"{s}_wrist"] for i, s in enumerate(SIDES)}
+        elbows = {s: pos[2 * i] + self._shifts[names.ELBOW_SITES[s]] for i, s in enumerate(SIDES)}
+        wrists = {s: pos[2 * i + 1] + self._shifts[names.WRIST_SITES[s]] for i, s in enumerate(SIDES)}
 
         # Walking: measured CoM state and ankle wrenches -> CoM and sole targets.
         mujoco.mj_subtreeVel(m, data)
@@ -434,8 +431,8 @@ class WholeBodyController:
         for i, s in enumerate(SIDES):
             src = self._targets.side(_SIDE_NAME[s])
             sides[_SIDE_NAME[s]] = ArmTarget(
-                elbow=pos[2 * i] + self._shifts[f"{s}_elbow"],
-                wrist=pos[2 * i + 1] + self._shifts[f"{s}_wrist"],
+                elbow=pos[2 * i] + self._shifts[names.ELBOW_SITES[s]],
+                wrist=pos[2 * i + 1] + self._shifts[names.WRIST_SITES[s]],
                 wrist_rot=rots[i],
                 gripper_opening=src.gripper_opening,
             )

@@ -43,12 +43,12 @@ __all__ = [
     "velocity_limits",
 ]
 
-WAIST_JOINTS = ("waist_yaw", "waist_pitch")
-"""Joints held by ``IKParams.waist_posture_cost``."""
+WAIST_JOINTS = names.WAIST_JOINTS
+"""Joints held by ``IKParams.waist_posture_cost`` (waist yaw and pitch)."""
 
 JOINT_VELOCITY_LIMITS = {
     **{
-        f"{s}_{j}": v
+        names.sided(s, j): v
         for s in SIDES
         for j, v in (
             ("hip_yaw", 3.87),
@@ -66,10 +66,9 @@ JOINT_VELOCITY_LIMITS = {
             ("wrist_roll", 1.76),
         )
     },
-    "waist_yaw": 5.4,
-    "waist_pitch": 5.4,
-    "neck_yaw": 1.0,
-    "neck_pitch": 1.0,
+    names.WAIST_YAW_JOINT: 5.4,
+    names.WAIST_PITCH_JOINT: 5.4,
+    **dict.fromkeys(names.NECK_JOINTS, 1.0),
 }
 """Joint velocity limits of the IK [rad/s]: PAL's TALOS (``talos_description``, the URDF ``velocity`` of
 each joint), mapped joint by joint as its torque limits in ``kaleido.xml`` (hip yaw / roll / pitch = leg_1 / 2
@@ -81,7 +80,10 @@ The grippers are not in it: their opening is set directly, not solved for."""
 def limited_ranges(model: mujoco.MjModel, params: IKParams) -> np.ndarray:
     """Joint ranges the IK keeps (njnt, 2): the model's, the waist's narrowed to ``params``' lean ranges."""
     rng = model.jnt_range.copy()
-    for name, (lo, hi) in (("waist_pitch", params.waist_pitch_range), ("waist_yaw", params.waist_yaw_range)):
+    for name, (lo, hi) in (
+        (names.WAIST_PITCH_JOINT, params.waist_pitch_range),
+        (names.WAIST_YAW_JOINT, params.waist_yaw_range),
+    ):
         jid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, name)
         if jid < 0:
             raise TactError(f"IK model has no joint {name!r} (needed by the IK's waist lean range)")
@@ -223,7 +225,7 @@ class IKTargets:
         d.qpos[:] = q
         mujoco.mj_kinematics(model, d)
         mujoco.mj_comPos(model, d)
-        pelvis = d.body("pelvis")
+        pelvis = d.body(names.BASE_BODY)
         rp = pelvis.xmat.reshape(3, 3)
 
         def pose(site: str) -> np.ndarray:
@@ -234,11 +236,11 @@ class IKTargets:
 
         return cls(
             com=d.subtree_com[1].copy(),
-            feet={s: pose(f"{s}_sole") for s in SIDES},
+            feet={s: pose(names.SOLE_SITES[s]) for s in SIDES},
             pelvis_yaw=0.0,
-            elbows={s: rp.T @ (d.site(f"{s}_elbow").xpos - pelvis.xpos) for s in SIDES},
-            wrists={s: rp.T @ (d.site(f"{s}_wrist").xpos - pelvis.xpos) for s in SIDES},
-            wrist_rotations={s: rp.T @ d.site(f"{s}_wrist").xmat.reshape(3, 3) for s in SIDES},
+            elbows={s: rp.T @ (d.site(names.ELBOW_SITES[s]).xpos - pelvis.xpos) for s in SIDES},
+            wrists={s: rp.T @ (d.site(names.WRIST_SITES[s]).xpos - pelvis.xpos) for s in SIDES},
+            wrist_rotations={s: rp.T @ d.site(names.WRIST_SITES[s]).xmat.reshape(3, 3) for s in SIDES},
             grippers={s: float(g) for s, g in zip(SIDES, grippers, strict=True)},
         )
 
@@ -387,7 +389,7 @@ class WholeBodyIK:
         d = self.configuration.data
         out = {}
         for s in SIDES:
-            site = d.site(f"{s}_sole")
+            site = d.site(names.SOLE_SITES[s])
             out[s] = (site.xpos.copy(), site.xmat.reshape(3, 3).copy())
         return out
 

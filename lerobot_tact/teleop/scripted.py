@@ -26,14 +26,13 @@ import numpy as np
 
 from lerobot_tact.controllers.retargeting import ArmTarget, ArmTargets
 from lerobot_tact.envs import names
+from lerobot_tact.envs.names import SIDE_NAMES
 from lerobot_tact.envs.skin import TOUCH_CONTACT_THRESHOLD
 from lerobot_tact.errors import TactError
 from lerobot_tact.features import ENV_TACTILE_KEY
 
 TRACKER_NOISE = 0.002
 """Standard deviation of the tracker position noise [m] (VIVE trackers: about 2 mm)."""
-
-SIDE_NAMES = {"l": "left", "r": "right"}
 
 REORIENT_PUSH_TOUCH = 1.8
 """Touch level [kPa, summed over the pushing arm's forearm and wrist cells] the reorientation operator pushes
@@ -689,7 +688,11 @@ class LiftOperator(ScriptedOperator):
             if self._settled >= pl.settle_time:
                 self.phase, self._t_phase = "lift", t
                 self._grip = {
-                    s: {k: self._site_world(f"{s}_{k}") for k in ("elbow", "wrist")} for s in SIDE_NAMES
+                    s: {
+                        "elbow": self._site_world(names.ELBOW_SITES[s]),
+                        "wrist": self._site_world(names.WRIST_SITES[s]),
+                    }
+                    for s in SIDE_NAMES
                 }
                 self._event(t, "lift")
         elif self.phase in ("lift", "hold"):

@@ -23,8 +23,15 @@ ELEMENT_OF_SUFFIX = {
     "_GEOMS": mujoco.mjtObj.mjOBJ_GEOM,
 }
 ELEMENT_OF_PREFIX = {"KEYFRAME_": mujoco.mjtObj.mjOBJ_KEY}
-NOT_ELEMENT_NAMES = {"SIDES", "ARM_JOINT_NAMES"}
-"""String constants of `names` that are not model element names (side prefixes, joint name stems)."""
+NOT_ELEMENT_NAMES = {
+    "SIDES",
+    "SIDE_NAMES",
+    "SIDE_KEYS",
+    "SIDE_PREFIXES",
+    "ARM_JOINT_NAMES",
+    "LEG_JOINT_NAMES",
+}
+"""String constants of `names` that are not model element names (side prefixes and names, joint stems)."""
 
 STAND_SECONDS = 10.0
 
