@@ -41,7 +41,9 @@ def load_policy(path: str | pathlib.Path, device: str = "cpu") -> LoadedPolicy:
     from lerobot.configs.policies import PreTrainedConfig
     from lerobot.policies.factory import get_policy_class, make_pre_post_processors
 
-    import lerobot_tact  # noqa: F401  (registers the tact / replay configs)
+    from lerobot_tact import register_lerobot_configs
+
+    register_lerobot_configs()  # the tact / replay configs the checkpoint's config.json names
 
     path = pathlib.Path(path)
     if not (path / "config.json").is_file():
