@@ -189,7 +189,7 @@ def record(
     import lerobot_tact  # noqa: F401  (gym ids)
     from lerobot_tact.envs.registration import GYM_TASKS, gym_id
     from lerobot_tact.envs.timing import DEFAULT_CONTROL_HZ
-    from lerobot_tact.teleop.scripted import LiftOperator, ReorientOperator
+    from lerobot_tact.teleop.scripted import LiftOperator, ReorientOperator, run_episode
 
     name = task.split("/", 1)[-1]
     kind = GYM_TASKS.get(name, (None,))[0]
@@ -210,6 +210,8 @@ def record(
         raise TactError(f"position_jitter must be a finite distance >= 0 [m], got {position_jitter!r}")
     if episodes_per_position < 1:
         raise TactError(f"episodes_per_position must be >= 1, got {episodes_per_position}")
+    if max_steps < 1:
+        raise TactError(f"max_steps must be >= 1 [env steps], got {max_steps}")
     root_path = pathlib.Path(root) if root else HF_LEROBOT_HOME / repo_id
     env = gym.make(gym_id(task), tactile_mode=tactile_mode, max_episode_steps=max_steps, **(env_kwargs or {}))
     base = env.unwrapped
@@ -268,16 +270,9 @@ def record(
                     options = {"box_position": placed}
                     if box_widths:
                         options["box_width"] = box_widths[len(have) % len(box_widths)]
-                    obs, info = env.reset(seed=op_seed, options=options)
-                    operator.reset()
-                    frames, actions = [], []
-                    for step in range(max_steps):
-                        action = operator.act(step * 0.1, obs)
-                        frames.append(frame_from_obs(obs, action, base.task_description))
-                        actions.append(np.asarray(action, dtype=float))
-                        obs, _, term, trunc, info = env.step(action)
-                        if term or trunc:
-                            break
+                    steps, info = run_episode(env, operator, op_seed, options, max_steps)
+                    frames = [frame_from_obs(obs, action, base.task_description) for obs, action in steps]
+                    actions = [np.asarray(action, dtype=float) for _, action in steps]
                     summary.attempts += 1
                     ok = bool(info.get("is_success"))
                     if ok or keep_failures:
