@@ -32,7 +32,7 @@ import sys
 import threading
 import time
 
-from lerobot_tact.commands.record import _floats
+from lerobot_tact.commands.arg_types import float_list
 from lerobot_tact.envs.registration import TASK_GYM_IDS
 
 REPO_ID = "local/kaleido_box_reorient_demo"
@@ -55,13 +55,15 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
         description=__doc__.split("\n\n")[0],
     )
     p.add_argument("--out", default="outputs/demo", help="output folder (default: outputs/demo)")
-    p.add_argument("--train-positions", type=_floats, default=[-0.1, 0.0, 0.1], help="demo box positions [m]")
+    p.add_argument(
+        "--train-positions", type=float_list, default=[-0.1, 0.0, 0.1], help="demo box positions [m]"
+    )
     p.add_argument("--episodes-per-position", type=int, default=3, help="demonstrations per position")
     p.add_argument("--steps", type=int, default=1500, help="lerobot-train steps")
     p.add_argument("--batch-size", type=int, default=8, help="lerobot-train batch size")
     p.add_argument("--size", default="cpu_small", help="TACT model size preset (cpu_small, tiny, paper)")
     p.add_argument(
-        "--eval-positions", type=_floats, default=[-0.1, 0.0, 0.1], help="lerobot-eval positions [m]"
+        "--eval-positions", type=float_list, default=[-0.1, 0.0, 0.1], help="lerobot-eval positions [m]"
     )
     p.add_argument("--max-steps", type=int, default=120, help="evaluation episode cap [steps of 0.1 s]")
     return p

@@ -5,15 +5,9 @@ from __future__ import annotations
 import argparse
 import sys
 
+from lerobot_tact.commands.arg_types import float_list
 from lerobot_tact.envs.registration import TASK_GYM_IDS
 from lerobot_tact.envs.timing import DEFAULT_CONTROL_HZ
-
-
-def _floats(text: str) -> list[float]:
-    try:
-        return [float(v) for v in text.split(",") if v.strip()]
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected comma-separated numbers [m], got {text!r}") from None
 
 
 def add_parser(subparsers) -> argparse.ArgumentParser:
@@ -21,7 +15,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p = subparsers.add_parser("record", help="record scripted demonstrations into a LeRobotDataset")
     p.add_argument("--task", default=TASK_GYM_IDS["reorient"], help="gym task id")
     p.add_argument(
-        "--positions", type=_floats, default=[-0.1, 0.0, 0.1], help="box positions p [m], e.g. -0.1,0,0.1"
+        "--positions", type=float_list, default=[-0.1, 0.0, 0.1], help="box positions p [m], e.g. -0.1,0,0.1"
     )
     p.add_argument("--episodes-per-position", type=int, default=10, help="demonstrations kept per position")
     p.add_argument("--repo-id", required=True, help="dataset repo id, e.g. local/kaleido_box_reorient")
@@ -32,7 +26,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--tactile-mode", default="touch_proximity", choices=["touch_proximity", "touch"])
     p.add_argument(
         "--box-widths",
-        type=_floats,
+        type=float_list,
         default=None,
         help="lift/carry only: box widths [m] cycled over the episodes, e.g. 0.21,0.27,0.44 (else random)",
     )
