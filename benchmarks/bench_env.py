@@ -34,7 +34,6 @@ import mujoco
 import numpy as np
 
 import lerobot_tact  # noqa: F401
-from lerobot_tact.envs import names
 from lerobot_tact.envs.registration import TASK_GYM_IDS, gym_id
 from lerobot_tact.envs.timing import (
     ENV_DT,
@@ -93,9 +92,7 @@ def run(backend: str, control_hz: int, steps: int, seed: int = 0) -> dict[str, f
         t3 = time.perf_counter()
         base.skin.read(d, base.tactile_mode)
         t4 = time.perf_counter()
-        r = base._renderer(base.image_size)
-        r.update_scene(d, names.HEAD_CAMERA, scene_option=base._head_option)
-        r.render()
+        base.render_head()
         t5 = time.perf_counter()
         t_skin += t4 - t3
         t_render += t5 - t4

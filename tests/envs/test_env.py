@@ -71,6 +71,15 @@ def test_reset_is_deterministic():
     assert e1.episode_options["box_position"] != e2.episode_options["box_position"]
 
 
+def test_render_head_gives_the_observations_camera_frame(env):
+    obs, _ = env.reset(seed=0, options={"box_position": 0.0})
+    frame = env.unwrapped.render_head()
+    assert frame.shape == (96, 128, 3) and frame.dtype == np.uint8
+    np.testing.assert_array_equal(frame, obs["pixels"]["head"])
+    with pytest.raises(TactError, match=r"call reset\(\) before render_head\(\)"):
+        KaleidoBoxEnv().render_head()
+
+
 def test_bad_actions_raise_clear_errors(env):
     env.reset(seed=0)
     with pytest.raises(ValueError, match=r"shape \(25,\)"):
