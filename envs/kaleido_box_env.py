@@ -124,9 +124,10 @@ class KaleidoBoxEnv(gym.Env):
     and foot damping) and solves mink IK at 500 Hz (``control_hz``), and MuJoCo simulates 0.1 s (50 steps of
     2 ms).
 
-    ``env.unwrapped.model`` / ``.data`` are this env's own MuJoCo model and data, and ``.controller`` its
-    whole-body controller. Edits of the model stay in this env and last until a reset changes the scene
-    (box size, width, texture or mass), which loads the scene's model anew.
+    ``env.unwrapped.model`` / ``.data`` are this env's own MuJoCo model and data, ``.controller`` its
+    whole-body controller and ``.options`` its constructor's options (``EnvOptions``, checked). Edits of the
+    model stay in this env and last until a reset changes the scene (box size, width, texture or mass), which
+    loads the scene's model anew.
 
     Tasks (``task``):
 
