@@ -24,7 +24,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
         default="local",
         choices=("local", "ray"),
         help="local: processes on the local host (default); ray: Ray tasks on a cluster (needs pip install"
-        " 'lerobot_policy_tact[ray]' and an --out shared by every node; see the README's 'On a cluster')",
+        " 'lerobot_policy_tact[ray]' and an --out shared by every node; see docs/scaling.md)",
     )
     p.add_argument(
         "--address",

@@ -17,8 +17,8 @@ SEEDS = (0, 1, 2)
 def test_lift_operator_succeeds_at_each_width(width):
     """At p = 0 the operator holds each paper box up on >= 2 of 3 seeds, uncrushed, seen by the skin.
 
-    The skin sees the held box by proximity (cells at contact range) in every success; touch cells register
-    it in some: the forearm contacts can fall between the taxels (README: 0-4 cells touch during the hold).
+    The skin sees the held box by proximity (cells at contact range) in every success, and touch cells
+    register it in at least one (in the v6 hold about one cell per forearm plus the wrist patches touch).
     """
     import gymnasium as gym
 
