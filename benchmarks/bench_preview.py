@@ -33,7 +33,7 @@ from lerobot_tact.controllers.footstep_planner import FootstepParams, FootstepPl
 from lerobot_tact.controllers.preview_control import (  # noqa: E402
     PreviewController,
     PreviewControlParams,
-    _closed_loop_markov,
+    closed_loop_markov,
     preview_gains,
 )
 from lerobot_tact.controllers.walking_controller import WalkingController, WalkingControllerParams  # noqa: E402
@@ -61,7 +61,7 @@ def gains_doubling() -> float:
     g = preview_gains(PreviewControlParams(com_height=H, dt=DT))
     t0 = time.process_time()
     ac = g.A - np.outer(g.B, g.K)
-    _closed_loop_markov(ac, g.B, g.f.size) @ g.C
+    closed_loop_markov(ac, g.B, g.f.size) @ g.C
     return (time.process_time() - t0) * 1e6
 
 

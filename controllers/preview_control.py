@@ -111,7 +111,7 @@ class PreviewGains:
     riccati_residual: float
 
 
-def _closed_loop_markov(Ac: np.ndarray, B: np.ndarray, n: int) -> np.ndarray:
+def closed_loop_markov(Ac: np.ndarray, B: np.ndarray, n: int) -> np.ndarray:
     """Return ``V[i] = Ac^i B`` for i < n, shape (n, 3), by doubling (log2(n) matmuls, no loop over i)."""
     V = B[None, :].copy()
     power = Ac.copy()  # Ac^len(V)
@@ -150,7 +150,7 @@ def preview_gains(params: PreviewControlParams) -> PreviewGains:
     Ac = A - np.outer(B, K)
     n = params.n_preview
     # f_i = M B' (Ac')^i C' q = M q C Ac^i B: the closed-loop Markov parameters seen through C.
-    V = _closed_loop_markov(Ac, B, n)
+    V = closed_loop_markov(Ac, B, n)
     f = (M * params.q_zmp) * (V @ C)
     f[-1] = M * (V[-1] @ (P @ C))
     for arr in (A, B, C, P, K, f):
