@@ -16,6 +16,7 @@ names in ``lerobot_tact.envs.names``) and returns the actuator targets.
 from __future__ import annotations
 
 import dataclasses
+import math
 
 import mujoco
 import numpy as np
@@ -26,6 +27,7 @@ from lerobot_tact.envs.names import SIDES
 from lerobot_tact.errors import TactError
 
 from .admittance import AdmittanceParams, TactileAdmittance
+from .contact_guard import ArmContactGuard, ContactGuardParams
 from .fast_ik import FastWholeBodyIK
 from .ik_tasks import IKBackend
 from .lag_filter import FirstOrderLag, RotationLag
@@ -84,6 +86,26 @@ class WholeBodyControllerParams:
             layer's commanded sole wrenches through the sole Jacobians), so that the PD actuators do not sag
             under load (without it the support leg sagged, the swing foot landed ~6 cm short and early, and
             the support foot slid 3-4 cm per step).
+        contact_guard: the arm contact guard (:mod:`~lerobot_tact.controllers.contact_guard`): an arm
+            whose push on the environment would take the feet's balance (the contact-force ZMP out of the
+            support, or the feet unloaded) stops pressing and retreats.
+        com_dcm_gain: the CoM (hip) strategy of the measured-base mode [-]: the IK's CoM target is moved
+            against the DCM error (measured minus planned DCM) beyond ``com_dcm_deadband``, by this share
+            of it. Why: with the CoM target restarted from the measured CoM every tick
+            (``measured_com_tau`` 0), only the ankles (foot damping) act on a DCM error, and in double
+            support they moved the measured ZMP only about 5 cm from the feet's centre line. A disturbance
+            that carried the DCM further (an arm's impact on the box, a flung arm) then carried the robot
+            off its feet at 0.1-0.3 m/s with the DCM feedback asking for a ZMP far outside the soles: the
+            position-controlled joints produce a ground reaction only when the IK's target asks them to
+            move. Moving the CoM target back over the feet is the hip strategy of push recovery, which
+            comes after the ankle strategy for larger disturbances (Stephens, "Humanoid push recovery",
+            Humanoids 2007). 0 switches it off. Measured on ``benchmarks/bench_safety.py``'s lift task
+            (5 seeds x 20 s of uniform, bang-bang and random-walk actions, with the contact guard): 0: 3
+            falls of 15 (6 on v6, without the guard); 0.3: 2 with the 2 cm dead band, 1 without; 1.0
+            without: 1 in the first 5.
+        com_dcm_deadband: the DCM error the ankles alone hold [m]: in the scripted demonstrations of
+            every task the DCM error stays below 1.2 cm (v6, 11 episodes), so the hip strategy acts only
+            beyond normal operation and the demonstrations are those of v6.
     """
 
     dt: float = 0.002
@@ -98,6 +120,9 @@ class WholeBodyControllerParams:
     ik_backend: str = "fast"
     base_mode: str = "measured"
     leg_feedforward: bool = False
+    contact_guard: ContactGuardParams = dataclasses.field(default_factory=ContactGuardParams)
+    com_dcm_gain: float = 0.3
+    com_dcm_deadband: float = 0.02
 
     def __post_init__(self):
         if self.ik_backend not in IK_BACKENDS:
@@ -115,6 +140,12 @@ class WholeBodyControllerParams:
             )
         if self.admittance_period < self.dt:
             raise TactError(f"admittance_period {self.admittance_period} [s] must be >= dt {self.dt}")
+        for name in ("com_dcm_gain", "com_dcm_deadband"):
+            v = getattr(self, name)
+            if not (isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v) and v >= 0):
+                raise TactError(f"{name} = {v!r}; valid: a finite number >= 0")
+        if not isinstance(self.contact_guard, ContactGuardParams):
+            raise TactError(f"contact_guard = {self.contact_guard!r}; valid: a ContactGuardParams")
 
 
 def _posed(model: mujoco.MjModel, q: np.ndarray):
@@ -220,6 +251,15 @@ class WholeBodyController:
             **ik_kwargs,
         )
         self.admittance = TactileAdmittance(self.params.admittance)
+        self.guard = (
+            ArmContactGuard(sim_model, self.params.contact_guard, float(ik_model.body_subtreemass[1]))
+            if self.params.contact_guard.enabled
+            else None
+        )
+        self._guard_sites = [
+            (sim_model.site(names.ELBOW_SITES[s]).id, sim_model.site(names.WRIST_SITES[s]).id) for s in SIDES
+        ]
+        self._sole_sites = [sim_model.site(names.SOLE_SITES[s]).id for s in SIDES]
         self.limiter = TargetLimiter(
             arm_workspaces(
                 ik_model,
@@ -276,6 +316,8 @@ class WholeBodyController:
         self._targets: ArmTargets | None = None
         self._t = 0.0
         self._next_admittance = 0.0
+        self._next_guard = 0.0
+        self._restore = self.params.com_dcm_gain > 0 and self.params.base_mode == "measured"
         self._last_tick: tuple | None = None
 
     # ------------------------------------------------------------------ setup
@@ -283,6 +325,9 @@ class WholeBodyController:
         """Start balancing from the current simulated state (robot standing) with arms at ``action``."""
         self._t = 0.0
         self._next_admittance = 0.0
+        self._next_guard = 0.0
+        if self.guard is not None:
+            self.guard.reset()
         q = self.q_stand.copy()
         q[:7] = data.qpos[self._base_qadr : self._base_qadr + 7]
         self.ik.reset(q)
@@ -387,9 +432,13 @@ class WholeBodyController:
             feet[s] = np.eye(4)
             feet[s][:3, :3], feet[s][:3, 3] = R, pos
         heading = feet["l"][:2, 0] + feet["r"][:2, 0]
+        if self.guard is not None:
+            elbows, wrists = self._guard_arms(data, elbows, wrists, R_pel)
 
         targets = IKTargets(
-            com=self._supported(wt.com, feet, heading),
+            com=self._supported(
+                self._restored(wt.com, com, com_vel, walking) if self._restore else wt.com, feet, heading
+            ),
             feet=feet,
             pelvis_yaw=float(np.arctan2(heading[1], heading[0])),
             elbows=elbows,
@@ -419,6 +468,11 @@ class WholeBodyController:
         return {"t": t, **wt.diagnostics, "com_meas": com, "com_target": wt.com, "phase": wt.phase}
 
     @property
+    def arm_guard_active(self) -> bool:
+        """Whether the arm contact guard is holding back or retreating an arm target now."""
+        return self.guard is not None and self.guard.active
+
+    @property
     def admittance_shifts(self) -> dict[str, np.ndarray]:
         """Current tactile-admittance shifts of the elbow/wrist targets (pelvis frame) [m], copies."""
         return {k: v.copy() for k, v in self._shifts.items()}
@@ -439,15 +493,66 @@ class WholeBodyController:
         return ArmTargets(**sides)
 
     # ------------------------------------------------------------------ helpers
-    def _supported(self, com: np.ndarray, feet: dict[str, np.ndarray], heading: np.ndarray) -> np.ndarray:
-        """``com`` with its horizontal position clamped into the support box (``com_support_margin``)."""
+    def _support_box(self, feet: dict[str, np.ndarray], heading: np.ndarray):
+        """The support box: ``(R, lo, hi)``, the heading frame's rotation to world (2, 2) and the corners.
+
+        ``lo`` and ``hi`` (2,) are the corners of the box around both soles' rectangles, heading frame [m].
+        """
         n = float(np.hypot(heading[0], heading[1]))
         c, s_ = (heading / n) if n > 0 else (1.0, 0.0)
         R = np.array([[c, -s_], [s_, c]])  # heading frame -> world (horizontal)
-        h, m = self._sole_half, self.params.com_support_margin
+        h = self._sole_half
         corners = np.array([[sx * h[0], sy * h[1]] for sx in (-1, 1) for sy in (-1, 1)])
         pts = np.concatenate([feet[s][:2, 3] + corners @ feet[s][:2, :2].T for s in SIDES]) @ R
-        lo, hi = pts.min(axis=0) + m, pts.max(axis=0) - m
+        return R, pts.min(axis=0), pts.max(axis=0)
+
+    def _guard_arms(self, data: mujoco.MjData, elbows: dict, wrists: dict, R_pel: np.ndarray):
+        """The arm targets after the contact guard (sampled every ``guard.params.period``)."""
+        guard = self.guard
+        if self._t >= self._next_guard:
+            self._next_guard = self._t + guard.params.period
+            soles = {}
+            for s, sid in zip(SIDES, self._sole_sites, strict=True):
+                soles[s] = np.eye(4)
+                soles[s][:3, :3] = data.site_xmat[sid].reshape(3, 3)
+                soles[s][:3, 3] = data.site_xpos[sid]
+            heading = soles["l"][:2, 0] + soles["r"][:2, 0]
+            ground_z = 0.5 * float(soles["l"][2, 3] + soles["r"][2, 3])
+            com = data.subtree_com[self._pelvis]
+            guard.update(
+                self.sim_model, data, self._t, com, self._support_box(soles, heading), ground_z, R_pel
+            )
+        if not guard.active:
+            return elbows, wrists
+        pelvis = data.xpos[self._pelvis]
+        elbows, wrists = dict(elbows), dict(wrists)
+        for i, s in enumerate(SIDES):
+            e_id, w_id = self._guard_sites[i]
+            elbows[s] = guard.apply(i, elbows[s], R_pel.T @ (data.site_xpos[e_id] - pelvis), self._t)
+            wrists[s] = guard.apply(i, wrists[s], R_pel.T @ (data.site_xpos[w_id] - pelvis), self._t)
+        return elbows, wrists
+
+    def _restored(self, com_cmd, com_meas, com_vel, walking: WalkingController) -> np.ndarray:
+        """The CoM command moved against the DCM error beyond ``com_dcm_deadband`` (measured-base mode)."""
+        (px, py), (vx, vy), _ = walking.preview.state_floats
+        w = walking.omega
+        ex = com_meas[0] + com_vel[0] / w - px - vx / w
+        ey = com_meas[1] + com_vel[1] / w - py - vy / w
+        norm = math.hypot(ex, ey)
+        band = self.params.com_dcm_deadband
+        if norm <= band:
+            return com_cmd
+        k = self.params.com_dcm_gain * (1.0 - band / norm)
+        out = com_cmd.copy()
+        out[0] -= k * ex
+        out[1] -= k * ey
+        return out
+
+    def _supported(self, com: np.ndarray, feet: dict[str, np.ndarray], heading: np.ndarray) -> np.ndarray:
+        """``com`` with its horizontal position clamped into the support box (``com_support_margin``)."""
+        R, lo, hi = self._support_box(feet, heading)
+        m = self.params.com_support_margin
+        lo, hi = lo + m, hi - m
         local = R.T @ com[:2]
         clamped = np.clip(local, np.minimum(lo, (lo + hi) / 2), np.maximum(hi, (lo + hi) / 2))
         if np.array_equal(clamped, local):

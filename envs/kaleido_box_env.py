@@ -131,14 +131,14 @@ class KaleidoBoxEnv(gym.Env):
 
     Tasks (``task``):
 
-    - ``reorient`` (``KaleidoBoxReorient-v6``): tip the upright box (0.14 x 0.12 x 0.40 m, narrow across the
+    - ``reorient`` (``KaleidoBoxReorient-v7``): tip the upright box (0.14 x 0.12 x 0.40 m, narrow across the
       robot) sideways >= 80 deg onto one of its side faces, resting and still. Fails when it comes to rest on
       a wrong face (``wrong_face``: tipped forward or back), leaves the table or is lifted clear > 0.5 s, or
       the robot falls. Position-sensitive: an arm placed for a box a few cm off meets the box's near face
       instead of its side and tips it forward.
-    - ``lift`` (``KaleidoBoxLift-v6``): hold the fragile box >= 0.10 m above the table for 3 s. Fails when it
+    - ``lift`` (``KaleidoBoxLift-v7``): hold the fragile box >= 0.10 m above the table for 3 s. Fails when it
       is dropped or crushed (> 80 N for > 0.3 s), or the robot falls.
-    - ``carry`` (``KaleidoBoxCarry-v6``): lift, then keep holding while the env walks the robot 1 m back
+    - ``carry`` (``KaleidoBoxCarry-v7``): lift, then keep holding while the env walks the robot 1 m back
       (``CARRY_WALK``, once the box has been held up for ``CARRY_START_HOLD``); succeeds when the walk is over
       and the box is still held; fails as lift. The controller runs in its walking mode (``walking_mode``).
 
@@ -147,7 +147,8 @@ class KaleidoBoxEnv(gym.Env):
     r_wrist xyz, r_wrist rot6d [m, relative to the human waist], l_grip, r_grip [0..1]. Out-of-bounds actions
     are clipped (counted in ``info["action_clipped"]``); a degenerate wrist rot6d (e.g. all zeros) keeps that
     wrist's previous orientation command (``info["rot6d_held"]``); wrong shapes and NaN/inf raise
-    ``ValueError``.
+    ``ValueError``. ``info["arm_guarded"]``: the arm contact guard held an arm back during the step (an arm's
+    push would have taken the feet's balance).
 
     ## Observation space
     ``Dict``: ``agent_pos`` (16,) arm joints [rad] (left 7, right 7) and gripper openings [0..1];
@@ -180,6 +181,13 @@ class KaleidoBoxEnv(gym.Env):
     <options table>
 
     ## Version history
+    * v7 (every task): the controller keeps the robot on its feet where an arm's push or a disturbance
+      would take it off: an arm whose push on the environment would take the feet's balance (the
+      contact-force ZMP out of the support, or the feet unloaded) stops pressing and retreats
+      (``controllers/contact_guard.py``, ``info["arm_guarded"]``); a DCM error beyond the 2 cm the ankles
+      hold moves the CoM target back over the feet (``WholeBodyControllerParams.com_dcm_gain``). Neither
+      acts in the scripted demonstrations, whose trajectories are those of v6. v6 is retired (git history
+      up to commit 736c69e).
     * v6 (every task): the IK holds the waist joints to 1.0 rad/s (``IKParams.waist_speed``; TALOS's 5.4
       before), so that a policy's wild command cannot throw the robot off its feet with the upper body
       (``benchmarks/bench_safety.py``). The scripted demonstrations' waist stays below 0.34 rad/s. v5 is
@@ -360,8 +368,10 @@ class KaleidoBoxEnv(gym.Env):
         self.controller.set_action(clipped)
         m, d = self.model, self.data
         unstable = False
+        guarded = False
         for _ in range(self._ticks_per_step):
             d.ctrl[:] = self.controller.tick(d)
+            guarded = guarded or self.controller.arm_guard_active
             for _ in range(self._physics_per_tick):
                 mujoco.mj_step(m, d)
             # MuJoCo checks qpos, qvel and qacc inside mj_step and, on a NaN or a huge value, warns and
@@ -388,6 +398,7 @@ class KaleidoBoxEnv(gym.Env):
             "sim_unstable": unstable,
             "action_clipped": n_clipped,
             "rot6d_held": held,
+            "arm_guarded": guarded,
             **status.flags,
             **status.rewards,
             **{f"ctrl_{k}": v for k, v in self._scalar_diagnostics().items()},
