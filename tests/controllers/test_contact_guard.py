@@ -170,3 +170,57 @@ def test_update_leaves_a_balanced_push_alone(scene_model):
     assert not guard.unsafe and not guard.active
     target = np.ones(3)
     assert guard.apply(1, target, np.zeros(3), 0.0) is target
+
+
+def _bang_bang_lift(seed: int, steps: int) -> tuple[bool, bool]:
+    """Steps of bang-bang actions (``benchmarks/bench_safety.py``'s ``bangbang``) on the lift env: whether
+    the robot fell, and whether the guard acted in any step."""
+    from lerobot_tact.envs.kaleido_box_env import KaleidoBoxEnv
+    from lerobot_tact.envs.tasks import robot_fallen
+
+    env = KaleidoBoxEnv(task="lift", render_mode=None)
+    env.reset(seed=seed)
+    rng = np.random.default_rng(seed)
+    lo, hi = env.action_space.low, env.action_space.high
+    corner = rng.integers(0, 2, lo.shape).astype(bool)
+    guarded = fell = False
+    for _ in range(steps):
+        corner ^= rng.random(lo.shape) < 0.2
+        _, _, _, _, info = env.step(np.where(corner, hi, lo).astype(np.float32))
+        guarded |= info["arm_guarded"]
+        if robot_fallen(env.model, env.data):
+            fell = True
+            break
+    env.close()
+    return fell, guarded
+
+
+def test_guard_and_hip_strategy_keep_the_robot_up_where_v6_fell(monkeypatch):
+    """Lift, bang-bang seed 2: the right hand pressed the box into the table with ~960 N and the robot fell
+    backwards at 2.0 s without the guard and the hip strategy (v6's controller); with them it stands 3 s."""
+    import dataclasses
+
+    import lerobot_tact.envs.kaleido_box_env as kbe
+
+    v7 = kbe.WholeBodyControllerParams
+    off = ContactGuardParams(enabled=False)
+    monkeypatch.setattr(
+        kbe,
+        "WholeBodyControllerParams",
+        lambda **kw: dataclasses.replace(v7(**kw), contact_guard=off, com_dcm_gain=0.0),
+    )
+    fell, guarded = _bang_bang_lift(2, 30)
+    assert fell and not guarded, "v6's controller no longer falls here: the test's scenario needs renewing"
+    monkeypatch.undo()
+    fell, guarded = _bang_bang_lift(2, 30)
+    assert not fell and guarded
+
+
+@pytest.mark.parametrize(
+    "field, value", [("com_dcm_gain", -0.1), ("com_dcm_deadband", math.inf), ("contact_guard", True)]
+)
+def test_controller_params_refuse_bad_balance_values_by_name(field, value):
+    from lerobot_tact.controllers.whole_body_controller import WholeBodyControllerParams
+
+    with pytest.raises(TactError, match=field):
+        WholeBodyControllerParams(**{field: value})
