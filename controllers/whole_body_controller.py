@@ -103,9 +103,9 @@ class WholeBodyControllerParams:
             (5 seeds x 20 s of uniform, bang-bang and random-walk actions, with the contact guard): 0: 3
             falls of 15 (6 on v6, without the guard); 0.3: 2 with the 2 cm dead band, 1 without; 1.0
             without: 1 in the first 5.
-        com_dcm_deadband: the DCM error the ankles alone hold [m]: in the scripted demonstrations of
-            every task the DCM error stays below 1.2 cm (v6, 11 episodes), so the hip strategy acts only
-            beyond normal operation and the demonstrations are those of v6.
+        com_dcm_deadband: the DCM error the ankles alone hold [m], above normal operation: in 11 scripted
+            episodes of the reorientation and the lift the DCM error stayed below 1.2 cm; in the lift
+            study's 27 demonstrations it passed 2 cm in 4, by up to 0.7 cm while lifting (v6).
     """
 
     dt: float = 0.002

@@ -185,9 +185,10 @@ class KaleidoBoxEnv(gym.Env):
       would take it off: an arm whose push on the environment would take the feet's balance (the
       contact-force ZMP out of the support, or the feet unloaded) stops pressing and retreats
       (``controllers/contact_guard.py``, ``info["arm_guarded"]``); a DCM error beyond the 2 cm the ankles
-      hold moves the CoM target back over the feet (``WholeBodyControllerParams.com_dcm_gain``). Neither
-      acts in the scripted demonstrations, whose trajectories are those of v6. v6 is retired (git history
-      up to commit 736c69e).
+      hold moves the CoM target back over the feet (``WholeBodyControllerParams.com_dcm_gain``). The guard
+      never acted in the scripted demonstrations; the hip strategy acted in 4 of the lift study's 27
+      (while lifting); the reorientation study's 30 are v6's byte for byte. v6 is retired (git history up
+      to commit 736c69e).
     * v6 (every task): the IK holds the waist joints to 1.0 rad/s (``IKParams.waist_speed``; TALOS's 5.4
       before), so that a policy's wild command cannot throw the robot off its feet with the upper body
       (``benchmarks/bench_safety.py``). The scripted demonstrations' waist stays below 0.34 rad/s. v5 is
