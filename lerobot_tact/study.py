@@ -734,8 +734,23 @@ class Study:
         self._check_control_rate()
         self.out.mkdir(parents=True, exist_ok=True)
         self._add_legacy_train_seed()
-        (self.out / "preset.json").write_text(json.dumps(dataclasses.asdict(self.preset), indent=1))
+        (self.out / "preset.json").write_text(json.dumps(self._folder_preset(), indent=1))
         return stages
+
+    def _folder_preset(self) -> dict:
+        """``preset.json``'s content: this run's preset plus the folder's earlier seeds, policies, conditions.
+
+        A chunk run with ``--seeds 1001`` adds 1001 to the training seeds already there, so that the
+        folder's report names all of them.
+        """
+        d = dataclasses.asdict(self.preset)
+        path = self.out / "preset.json"
+        if path.is_file():
+            before = Preset.from_dict(json.loads(path.read_text()))
+            if before.name == self.preset.name:
+                for key in ("train_seeds", "policies", "conditions"):
+                    d[key] = list(dict.fromkeys([*getattr(before, key), *getattr(self.preset, key)]))
+        return d
 
     def _check_control_rate(self) -> None:
         """One controller rate per output folder: demos, policies and trials of another rate do not mix."""

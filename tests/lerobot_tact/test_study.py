@@ -405,8 +405,14 @@ def test_reproduce_takes_subsets_seeds_and_a_control_rate(tmp_path, capsys):
     assert "control_hz 100 [Hz], not 500" in capsys.readouterr().err
     again = [*args, "--control-hz", "100"]
     assert main([*again, "--seeds", "1001,1002", "--conditions", "lift_unseen"]) == 0
-    written = json.loads((out / "preset.json").read_text())
-    assert written["train_seeds"] == [1001, 1002] and written["conditions"] == ["lift_unseen"]
+    written = json.loads((out / "preset.json").read_text())  # the folder keeps the earlier run's too
+    assert written["train_seeds"] == [1000, 1001, 1002] and "lift_unseen" in written["conditions"]
+    chunks = [*args[:4], str(tmp_path / "chunks"), *args[5:]]
+    for seed in ("1001", "1000"):
+        assert main([*chunks, "--seeds", seed, "--conditions", "lift_small", "--policies", "tact"]) == 0
+    written = json.loads((tmp_path / "chunks" / "preset.json").read_text())
+    assert written["train_seeds"] == [1001, 1000]
+    assert written["conditions"] == ["lift_small"] and written["policies"] == ["tact"]
     assert main([*again, "--seeds", "1001,x"]) == 2
     assert "--seeds '1001,x': give comma-separated integers" in capsys.readouterr().err
     assert main([*again, "--seeds", "7,7"]) == 2
