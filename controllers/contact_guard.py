@@ -84,11 +84,11 @@ class ContactGuardParams:
             raise TactError(f"ContactGuardParams.enabled = {self.enabled!r}; valid: True or False")
         for name in ("zmp_margin", "contact_force", "retreat_speed", "max_retreat", "hold_time"):
             v = getattr(self, name)
-            if not (isinstance(v, int | float) and math.isfinite(v) and v >= 0):
+            if not (isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v) and v >= 0):
                 raise TactError(f"ContactGuardParams.{name} = {v!r}; valid: a finite number >= 0")
         for name in ("release_tau", "period"):
             v = getattr(self, name)
-            if not (isinstance(v, int | float) and math.isfinite(v) and v > 0):
+            if not (isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v) and v > 0):
                 raise TactError(f"ContactGuardParams.{name} = {v!r}; valid: a finite number > 0")
         if not (isinstance(self.min_foot_load, int | float) and 0.0 <= self.min_foot_load < 1.0):
             raise TactError(

@@ -64,6 +64,7 @@ def test_contact_zmp_of_a_lifted_robot_is_infinite():
         ("release_tau", -1.0),
         ("min_foot_load", 1.0),
         ("enabled", "yes"),
+        ("hold_time", True),
     ],
 )
 def test_params_refuse_bad_values_by_name(field, value):
