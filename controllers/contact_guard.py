@@ -139,18 +139,14 @@ class ArmContactGuard:
         self.params = params
         self.mass = float(mass)
         self.gravity = float(np.linalg.norm(model.opt.gravity))
+        # An arm is a shoulder body's subtree; MuJoCo numbers every body after its parent, so one pass
+        # over the bodies hands each its parent's side.
+        shoulders = {model.body(names.SHOULDER_BODIES[s]).id: i for i, s in enumerate(SIDES)}
         side_of_body = np.full(model.nbody, -1, dtype=int)
-        for i, s in enumerate(SIDES):
-            root = model.body(names.SHOULDER_BODIES[s]).id
-            for b in range(model.nbody):
-                a = b
-                while a > 0 and a != root:
-                    a = model.body_parentid[a]
-                if a == root:
-                    side_of_body[b] = i
+        for b in range(1, model.nbody):
+            side_of_body[b] = shoulders.get(b, side_of_body[model.body_parentid[b]])
         self._geom_side = side_of_body[model.geom_bodyid]
-        robot_root = model.body_rootid[model.body(names.BASE_BODY).id]
-        self._geom_robot = model.body_rootid[model.geom_bodyid] == robot_root
+        self._geom_robot = model.geom_group == names.ROBOT_GEOM_GROUP  # the skin's convention, too
         self._f6 = np.zeros(6)
         self.reset()
 

@@ -507,7 +507,11 @@ class WholeBodyController:
         return R, pts.min(axis=0), pts.max(axis=0)
 
     def _guard_arms(self, data: mujoco.MjData, elbows: dict, wrists: dict, R_pel: np.ndarray):
-        """The arm targets after the contact guard (sampled every ``guard.params.period``)."""
+        """The arm targets after the contact guard (sampled every ``guard.params.period``).
+
+        The guard's support is where the soles are in the simulation, not the walking layer's plan: the
+        balance it protects is the real robot's.
+        """
         guard = self.guard
         if self._t >= self._next_guard:
             self._next_guard = self._t + guard.params.period
