@@ -304,9 +304,21 @@ class FootDamping:
         force (``fz_i = w_i total_fz``, likewise the horizontal force), and its CoP is its sole centre ``p_i``
         shifted by the common offset ``d = z_ctrl - sum_j w_j p_j``. Then ``sum_i w_i (p_i + d) = z_ctrl``
         exactly, and in single support (``w = 1``) the support foot's CoP is ``z_ctrl`` itself. Each CoP is
-        finally clipped to its sole rectangle shrunk by ``cop_margin`` (the ZMP then saturates at the support
-        polygon); its torque is ``tx = py fz``, ``ty = -px fz``, ``tz = 0`` for the CoP ``(px, py)`` in the
-        sole frame.
+        clipped to its sole rectangle shrunk by ``cop_margin``; its torque is ``tx = py fz``, ``ty = -px fz``,
+        ``tz = 0`` for the CoP ``(px, py)`` in the sole frame.
+
+        Weight shift (double support, ``0 < w < 1``): when a CoP is clipped, the shares stop being the plan's.
+        The residual between ``z_ctrl`` and the clipped feet's ZMP is projected on the line between the sole
+        centres, the left share moves by it (clipped to [0, 1]) and the offsets are recomputed from the new
+        shares. Why: BWC's QP places the ZMP anywhere in the convex hull of both soles, so a ZMP beyond one
+        foot's centre loads that foot. With the plan's shares kept, the ZMP could leave the weighted centre
+        only by a sole half width less the margin (5 cm sideways), and the z force-difference control then
+        held the feet at the plan's split against the body's own weight transfer: in the safety benchmark
+        (``benchmarks/bench_safety.py``, v7) a DCM drifting sideways was followed by a measured ZMP stuck
+        5-9 cm from the feet's centre line and a commanded 50/50 split until the robot rolled over one
+        foot's edge. The projection is exact when the ZMP lies between the feet; beyond the outer foot it
+        loads that foot alone and the ZMP saturates at its sole edge. Single support (``w`` 0 or 1, the
+        other foot may swing) keeps the plan's share.
 
         Args:
             z_ctrl: Desired ZMP (2,) [m] in the world frame.
@@ -345,16 +357,43 @@ class FootDamping:
         """
         p = self.params
         (xl, yl, yawl), (xr, yr, yawr) = feet["left"], feet["right"]
-        wr = 1.0 - wl
-        dx = zx - (wl * xl + wr * xr)
-        dy = zy - (wl * yl + wr * yr)
         lx, ly = p.sole_half_length - p.cop_margin, p.sole_half_width - p.cop_margin
+        rot = ((math.cos(yawl), math.sin(yawl)), (math.cos(yawr), math.sin(yawr)))
+        cops, clipped = _offset_cops(zx, zy, xl, yl, xr, yr, wl, rot, lx, ly)
+        if clipped and 0.0 < wl < 1.0:
+            # The clipped feet's ZMP, and the residual to z_ctrl along the line between the soles.
+            wr = 1.0 - wl
+            (axl, ayl), (axr, ayr) = cops
+            (cl, sl), (cr, sr) = rot
+            ex = zx - wl * (xl + cl * axl - sl * ayl) - wr * (xr + cr * axr - sr * ayr)
+            ey = zy - wl * (yl + sl * axl + cl * ayl) - wr * (yr + sr * axr + cr * ayr)
+            ux, uy = xl - xr, yl - yr
+            n2 = ux * ux + uy * uy
+            if n2 > 0.0:
+                wl = min(max(wl + (ex * ux + ey * uy) / n2, 0.0), 1.0)
+                cops, _ = _offset_cops(zx, zy, xl, yl, xr, yr, wl, rot, lx, ly)
+        wr = 1.0 - wl
         fxw, fyw = fxy
         out = {}
-        for side, w, yaw in (("left", wl, yawl), ("right", wr, yawr)):
-            c, s = math.cos(yaw), math.sin(yaw)
-            cop_x = min(max(c * dx + s * dy, -lx), lx)
-            cop_y = min(max(-s * dx + c * dy, -ly), ly)
+        for side, w, (c, s), (cop_x, cop_y) in zip(("left", "right"), (wl, wr), rot, cops, strict=True):
             fz = w * total_fz
             out[side] = [w * (c * fxw + s * fyw), w * (-s * fxw + c * fyw), fz, cop_y * fz, -cop_x * fz, 0.0]
         return out
+
+
+def _offset_cops(zx, zy, xl, yl, xr, yr, wl, rot, lx, ly) -> tuple[tuple, bool]:
+    """Both soles' clipped CoPs for a common offset, and whether a clip acted.
+
+    The offset is ``(zx, zy)`` minus the feet's centre weighted by the left share ``wl``; each CoP is in its
+    sole frame (``rot``: per sole ``(cos yaw, sin yaw)``), clipped to ``(+-lx, +-ly)``.
+    """
+    wr = 1.0 - wl
+    dx = zx - (wl * xl + wr * xr)
+    dy = zy - (wl * yl + wr * yr)
+    cops, clipped = [], False
+    for c, s in rot:
+        x, y = c * dx + s * dy, -s * dx + c * dy
+        cx, cy = min(max(x, -lx), lx), min(max(y, -ly), ly)
+        clipped = clipped or cx != x or cy != y
+        cops.append((cx, cy))
+    return tuple(cops), clipped

@@ -50,7 +50,7 @@ NOT_FROM_CONFIG = {
 class KaleidoBoxEnvConfig(EnvConfig):
     """The Kaleido stand-in humanoid with an e-skin and box tasks (TACT paper)."""
 
-    task: str | None = TASK_GYM_IDS["reorient"]  # gym task: KaleidoBox{Reorient,Lift,Carry}-v7
+    task: str | None = TASK_GYM_IDS["reorient"]  # gym task: KaleidoBox{Reorient,Lift,Carry}-v8
     fps: int = 10  # policy rate [Hz] (one env step = 0.1 s of control at control_hz)
     episode_length: int = 300  # max env steps per episode
     tactile_mode: str = "touch_proximity"  # touch_proximity (326 values) or touch (163)

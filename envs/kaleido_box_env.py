@@ -131,14 +131,14 @@ class KaleidoBoxEnv(gym.Env):
 
     Tasks (``task``):
 
-    - ``reorient`` (``KaleidoBoxReorient-v7``): tip the upright box (0.14 x 0.12 x 0.40 m, narrow across the
+    - ``reorient`` (``KaleidoBoxReorient-v8``): tip the upright box (0.14 x 0.12 x 0.40 m, narrow across the
       robot) sideways >= 80 deg onto one of its side faces, resting and still. Fails when it comes to rest on
       a wrong face (``wrong_face``: tipped forward or back), leaves the table or is lifted clear > 0.5 s, or
       the robot falls. Position-sensitive: an arm placed for a box a few cm off meets the box's near face
       instead of its side and tips it forward.
-    - ``lift`` (``KaleidoBoxLift-v7``): hold the fragile box >= 0.10 m above the table for 3 s. Fails when it
+    - ``lift`` (``KaleidoBoxLift-v8``): hold the fragile box >= 0.10 m above the table for 3 s. Fails when it
       is dropped or crushed (> 80 N for > 0.3 s), or the robot falls.
-    - ``carry`` (``KaleidoBoxCarry-v7``): lift, then keep holding while the env walks the robot 1 m back
+    - ``carry`` (``KaleidoBoxCarry-v8``): lift, then keep holding while the env walks the robot 1 m back
       (``CARRY_WALK``, once the box has been held up for ``CARRY_START_HOLD``); succeeds when the walk is over
       and the box is still held; fails as lift. The controller runs in its walking mode (``walking_mode``).
 
@@ -181,6 +181,12 @@ class KaleidoBoxEnv(gym.Env):
     <options table>
 
     ## Version history
+    * v8 (every task): in double support the feet's load shares follow the ZMP the DCM feedback asks for
+      when it lies beyond what a common CoP offset from the planned shares reaches (5 cm sideways), as
+      BWC's wrench distribution over the whole support does (``FootDamping.distribute``); before, the
+      force-difference control held the planned 50/50 split against the robot's own weight transfer. The
+      scripted demonstrations of both studies are v7's byte for byte. v7 is retired (git history up to
+      commit 4b28a76).
     * v7 (every task): the controller keeps the robot on its feet where an arm's push or a disturbance
       would take it off: an arm whose push on the environment would take the feet's balance (the
       contact-force ZMP out of the support, or the feet unloaded) stops pressing and retreats

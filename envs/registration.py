@@ -10,18 +10,18 @@ ENV_ENTRY_POINT = "lerobot_tact.envs.kaleido_box_env:KaleidoBoxEnv"
 NAMESPACE = "lerobot_tact"
 
 GYM_TASKS = {
-    "KaleidoBoxReorient-v7": ("reorient", 300),
-    "KaleidoBoxLift-v7": ("lift", 250),
-    "KaleidoBoxCarry-v7": ("carry", 450),
+    "KaleidoBoxReorient-v8": ("reorient", 300),
+    "KaleidoBoxLift-v8": ("lift", 250),
+    "KaleidoBoxCarry-v8": ("carry", 450),
 }
 """Gym task id -> (env task, default max_episode_steps at 10 Hz)."""
 
 TASK_GYM_IDS = {task: name for name, (task, _) in GYM_TASKS.items()}
-"""Env task -> its gym id (``reorient`` -> ``KaleidoBoxReorient-v7``), for defaults that name no version."""
+"""Env task -> its gym id (``reorient`` -> ``KaleidoBoxReorient-v8``), for defaults that name no version."""
 
 
 def gym_id(task: str) -> str:
-    """Full gym id of a task name (``KaleidoBoxReorient-v7`` -> ``lerobot_tact/KaleidoBoxReorient-v7``)."""
+    """Full gym id of a task name (``KaleidoBoxReorient-v8`` -> ``lerobot_tact/KaleidoBoxReorient-v8``)."""
     name = task.split("/", 1)[-1]
     if name not in GYM_TASKS:
         raise TactError(f"unknown task {task!r}; valid: {', '.join(GYM_TASKS)}")

@@ -155,7 +155,7 @@ def record(
     """Record scripted demonstrations (see the module docstring).
 
     Args:
-        task: gym task (``KaleidoBoxReorient-v7``, ``KaleidoBoxLift-v7`` or ``KaleidoBoxCarry-v7``).
+        task: gym task (``KaleidoBoxReorient-v8``, ``KaleidoBoxLift-v8`` or ``KaleidoBoxCarry-v8``).
         positions: box positions p [m].
         episodes_per_position: demonstrations to keep per position.
         repo_id: dataset repo id (e.g. ``local/kaleido_box_reorient``).

@@ -439,7 +439,7 @@ class TrialJob:
 
     Attributes:
         checkpoint: the policy's checkpoint folder.
-        env_task: the gym task (``KaleidoBoxReorient-v7``).
+        env_task: the gym task (``KaleidoBoxReorient-v8``).
         trial: the trial (one of :func:`trials`).
         options: the env's reset options of the trial (:func:`trial_options`).
         max_episode_steps: the episode cap [env steps of 0.1 s].

@@ -3,7 +3,7 @@ r"""``lerobot-tact tracker-replay``: stream a recorded tracker log over UDP, to 
 The log is JSON lines, one tracker message per line (:mod:`lerobot_tact.teleop.tracker_log`), sent at its
 original rate. ``lerobot-tact record --tracker-log FILE`` writes one from the scripted operator::
 
-    lerobot-tact record --task=lerobot_tact/KaleidoBoxReorient-v7 --positions=0 --episodes-per-position=2 \
+    lerobot-tact record --task=lerobot_tact/KaleidoBoxReorient-v8 --positions=0 --episodes-per-position=2 \
         --repo-id=local/scripted --tracker-log=reorient.jsonl
     lerobot-tact tracker-replay reorient.jsonl &
     lerobot-tact teleop --display --episodes=2 --repo-id=local/replayed

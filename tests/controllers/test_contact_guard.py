@@ -203,12 +203,12 @@ def test_guard_and_hip_strategy_keep_the_robot_up_where_v6_fell(monkeypatch):
 
     import lerobot_tact.envs.kaleido_box_env as kbe
 
-    v7 = kbe.WholeBodyControllerParams
+    current = kbe.WholeBodyControllerParams
     off = ContactGuardParams(enabled=False)
     monkeypatch.setattr(
         kbe,
         "WholeBodyControllerParams",
-        lambda **kw: dataclasses.replace(v7(**kw), contact_guard=off, com_dcm_gain=0.0),
+        lambda **kw: dataclasses.replace(current(**kw), contact_guard=off, com_dcm_gain=0.0),
     )
     fell, guarded = _bang_bang_lift(2, 30)
     assert fell and not guarded, "v6's controller no longer falls here: the test's scenario needs renewing"

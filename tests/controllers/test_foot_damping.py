@@ -189,6 +189,52 @@ def test_distribute_wrench_single_support_and_clipping():
         fd.distribute_wrench(z, MG, FEET, {"left": 1.5, "right": -0.5})
 
 
+def test_distribute_wrench_shifts_weight_to_a_zmp_beyond_the_common_offset():
+    """Double support: a ZMP between the feet is realised exactly whatever the planned shares; one beyond
+    the outer foot loads that foot alone, with its CoP at the sole edge less the margin."""
+    fd = FootDamping(FootDampingParams())
+    p = fd.params
+    ly = p.sole_half_width - p.cop_margin
+    planned = {"left": 0.5, "right": 0.5}
+    z = np.array([0.02, 0.09])  # 9 cm left of the feet's centre: beyond the 5 cm common offset
+    out = fd.distribute_wrench(z, MG, FEET, planned)
+    assert out["left"][2] > 0.5 * MG
+    assert out["left"][2] + out["right"][2] == pytest.approx(MG)
+    np.testing.assert_allclose(measured_zmp(out, FEET), z, atol=1e-12)
+    beyond = fd.distribute_wrench(np.array([0.0, 0.4]), MG, FEET, planned)
+    assert beyond["left"][2] == pytest.approx(MG) and beyond["right"][2] == 0.0
+    np.testing.assert_allclose(measured_zmp(beyond, FEET), [0.0, FEET["left"][0][1] + ly], atol=1e-12)
+
+
+def test_distribute_wrench_realises_every_zmp_of_the_support_hull():
+    """Property (side-by-side soles): any ZMP in the convex hull of both shrunk soles is realised exactly,
+    from any planned share strictly between 0 and 1; the forces stay non-negative and sum to the total."""
+    fd = FootDamping(FootDampingParams())
+    p = fd.params
+    lx, ly = p.sole_half_length - p.cop_margin, p.sole_half_width - p.cop_margin
+    y_left, y_right = FEET["left"][0][1], FEET["right"][0][1]
+    rng = np.random.default_rng(0)
+    for _ in range(500):
+        z = np.array([rng.uniform(-lx, lx), rng.uniform(y_right - ly, y_left + ly)])
+        wl = float(rng.uniform(0.01, 0.99))
+        out = fd.distribute_wrench(z, MG, FEET, {"left": wl, "right": 1.0 - wl})
+        assert min(out["left"][2], out["right"][2]) >= 0.0
+        assert out["left"][2] + out["right"][2] == pytest.approx(MG)
+        # The feet's joint CoP, every foot counted (measured_zmp drops a foot below min_fz).
+        zmp = (
+            sum(out[s][2] * FEET[s][0][:2] + np.array([-out[s][4], out[s][3]]) for s in ("left", "right"))
+            / MG
+        )
+        np.testing.assert_allclose(zmp, z, atol=1e-9)
+
+
+def test_distribute_wrench_keeps_the_planned_share_in_single_support():
+    """A planned share of 0 or 1 (the other foot may swing) is kept even when the CoP saturates."""
+    fd = FootDamping(FootDampingParams())
+    out = fd.distribute_wrench(np.array([0.0, -0.3]), MG, FEET, {"left": 1.0, "right": 0.0})
+    assert out["left"][2] == pytest.approx(MG) and out["right"][2] == 0.0
+
+
 def test_measured_zmp_unloaded_is_nan():
     assert np.all(np.isnan(measured_zmp(both(wrench(1.0), wrench(0.0)), FEET)))
     z = measured_zmp(

@@ -31,7 +31,7 @@ from tests.controllers.arm_paths import figure_eight_action, track_wrist_residua
 
 @pytest.fixture(scope="module")
 def env():
-    e = gym.make("lerobot_tact/KaleidoBoxReorient-v7", max_episode_steps=100_000)
+    e = gym.make("lerobot_tact/KaleidoBoxReorient-v8", max_episode_steps=100_000)
     yield e.unwrapped
     e.close()
 

@@ -16,7 +16,7 @@ from tests.controllers.arm_paths import figure_eight_action, track_wrist_residua
 
 @pytest.fixture(scope="module")
 def env():
-    e = gym.make("lerobot_tact/KaleidoBoxReorient-v7", max_episode_steps=10_000)
+    e = gym.make("lerobot_tact/KaleidoBoxReorient-v8", max_episode_steps=10_000)
     yield e.unwrapped
     e.close()
 
@@ -59,7 +59,7 @@ def test_recovers_from_a_10_Ns_push_on_the_pelvis(env, direction):
 
 def _squeeze_contact(admittance: bool) -> tuple[float, float, bool]:
     """Scripted lift of the medium box (forearms squeeze it): peak admittance shift, arm force, success."""
-    e = gym.make("lerobot_tact/KaleidoBoxLift-v7", max_episode_steps=150, admittance=admittance)
+    e = gym.make("lerobot_tact/KaleidoBoxLift-v8", max_episode_steps=150, admittance=admittance)
     base = e.unwrapped
     e.reset(seed=0, options={"box_position": 0.0, "box_width": 0.27})
     op = LiftOperator(base, np.random.default_rng(0))

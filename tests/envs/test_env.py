@@ -13,7 +13,7 @@ from lerobot_tact.errors import TactError
 
 @pytest.fixture(scope="module")
 def env():
-    e = gym.make("lerobot_tact/KaleidoBoxReorient-v7", max_episode_steps=20)
+    e = gym.make("lerobot_tact/KaleidoBoxReorient-v8", max_episode_steps=20)
     yield e
     e.close()
 
@@ -115,12 +115,12 @@ def test_lerobot_features_match_env_spaces():
     assert set(cfg.features) <= set(cfg.features_map)
     touch = KaleidoBoxEnvConfig(tactile_mode="touch")
     assert touch.features["tactile"].shape == (163,)
-    with pytest.raises(TactError, match="KaleidoBoxReorient-v7"):
+    with pytest.raises(TactError, match="KaleidoBoxReorient-v8"):
         KaleidoBoxEnvConfig(task="Nope-v0")
 
 
 def test_holding_still_keeps_robot_up_and_box_untouched():
-    e = gym.make("lerobot_tact/KaleidoBoxReorient-v7", max_episode_steps=30)
+    e = gym.make("lerobot_tact/KaleidoBoxReorient-v8", max_episode_steps=30)
     e.reset(seed=5, options={"box_position": 0.1})
     u = e.unwrapped
     box0 = u.data.body("box").xpos.copy()

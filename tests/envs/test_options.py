@@ -105,7 +105,7 @@ def test_every_env_argument_is_reachable_from_the_env_config_with_the_same_defau
     assert e.unwrapped.options == EnvOptions()
     e.close()
     cfg = KaleidoBoxEnvConfig(
-        task="KaleidoBoxLift-v7", walking_mode=True, box_friction=0.6, sponge_stiffness=1.5, image_width=64
+        task="KaleidoBoxLift-v8", walking_mode=True, box_friction=0.6, sponge_stiffness=1.5, image_width=64
     )
     e = gym.make(cfg.gym_id, **cfg.gym_kwargs)
     o = e.unwrapped.options
@@ -119,10 +119,10 @@ def test_draccus_parses_the_env_options_from_the_command_line():
     class Cli:
         env: EnvConfig | None = None
 
-    args = ["--env.type=kaleido_box", "--env.task=KaleidoBoxLift-v7", "--env.walking_mode=true"]
+    args = ["--env.type=kaleido_box", "--env.task=KaleidoBoxLift-v8", "--env.walking_mode=true"]
     args += ["--env.box_friction=0.6", "--env.sponge_stiffness=1.5", "--env.box_position=0.05"]
     cfg = draccus.parse(config_class=Cli, args=args).env
-    assert isinstance(cfg, KaleidoBoxEnvConfig) and cfg.task == "KaleidoBoxLift-v7"
+    assert isinstance(cfg, KaleidoBoxEnvConfig) and cfg.task == "KaleidoBoxLift-v8"
     kw = cfg.gym_kwargs
     assert (kw["walking_mode"], kw["box_friction"], kw["sponge_stiffness"], kw["box_position"]) == (
         True,

@@ -12,7 +12,7 @@ from lerobot_tact.envs.scene import TABLE_HEIGHT
 
 @pytest.fixture(scope="module")
 def env():
-    e = gym.make("lerobot_tact/KaleidoBoxReorient-v7", max_episode_steps=20)
+    e = gym.make("lerobot_tact/KaleidoBoxReorient-v8", max_episode_steps=20)
     e.reset(seed=0, options={"box_position": 0.1})
     yield e.unwrapped
     e.close()

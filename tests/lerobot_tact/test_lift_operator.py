@@ -26,7 +26,7 @@ def test_lift_operator_succeeds_at_each_width(width):
     from lerobot_tact.envs.tasks import CRUSH_FORCE
     from lerobot_tact.teleop.scripted import LiftOperator
 
-    env = gym.make("lerobot_tact/KaleidoBoxLift-v7", max_episode_steps=150)
+    env = gym.make("lerobot_tact/KaleidoBoxLift-v8", max_episode_steps=150)
     base = env.unwrapped
     wins = 0
     touch_seen = False
@@ -52,7 +52,7 @@ def test_lift_operator_succeeds_at_each_width(width):
     assert touch_seen, f"width {width}: no touch cell registered the held box in any success"
 
 
-@pytest.mark.parametrize("task", ["KaleidoBoxLift-v7", "KaleidoBoxCarry-v7"])
+@pytest.mark.parametrize("task", ["KaleidoBoxLift-v8", "KaleidoBoxCarry-v8"])
 def test_lift_recording_reads_back(tmp_path, task):
     """One short lift (or carry) episode recorded with keep_failures (width a parameter) reads back."""
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
@@ -82,7 +82,7 @@ def test_box_widths_are_refused_for_reorient(tmp_path):
     from lerobot_tact.errors import TactError
 
     with pytest.raises(TactError, match="box_widths"):
-        record("KaleidoBoxReorient-v7", [0.0], 1, "local/x", str(tmp_path / "x"), box_widths=[0.27])
+        record("KaleidoBoxReorient-v8", [0.0], 1, "local/x", str(tmp_path / "x"), box_widths=[0.27])
 
 
 @pytest.mark.slow
@@ -95,7 +95,7 @@ def test_carry_operator_holds_the_box_while_the_env_walks_1m(width):
     from lerobot_tact.envs.kaleido_box_env import CARRY_WALK
     from lerobot_tact.teleop.scripted import LiftOperator
 
-    env = gym.make("lerobot_tact/KaleidoBoxCarry-v7", max_episode_steps=300)
+    env = gym.make("lerobot_tact/KaleidoBoxCarry-v8", max_episode_steps=300)
     base = env.unwrapped
     for seed, p in ((0, -0.04), (2, 0.04)):
         op = LiftOperator(base, np.random.default_rng(seed))
@@ -230,7 +230,7 @@ def test_a_1kg_box_is_carried_1m_and_held_30s_standing():
     from lerobot_tact.envs.kaleido_box_env import CARRY_WALK
     from lerobot_tact.teleop.scripted import LiftOperator
 
-    env = gym.make("lerobot_tact/KaleidoBoxCarry-v7", box_mass=1.0).unwrapped
+    env = gym.make("lerobot_tact/KaleidoBoxCarry-v8", box_mass=1.0).unwrapped
     for seed, p in ((0, -0.04), (1, 0.0)):
         op = LiftOperator(env, np.random.default_rng(seed), squeeze=1.4)
         obs, _ = env.reset(seed=seed, options={"box_width": 0.27, "box_position": p})

@@ -14,7 +14,7 @@ from lerobot_tact.recording import EPISODES_META, SKIN_LAYOUT_FILE, record
 def recorded(tmp_path_factory):
     root = tmp_path_factory.mktemp("ds") / "demo"
     s = record(
-        "KaleidoBoxReorient-v7",
+        "KaleidoBoxReorient-v8",
         [0.0],
         2,
         "local/test_rec",
@@ -54,7 +54,7 @@ def test_recorded_actions_replay_identically(recorded):
     meta = json.loads((root / "meta" / EPISODES_META).read_text().splitlines()[0])
     frames = [ds[i] for i in range(meta["steps"])]  # episode 0 comes first
     assert len(frames) == meta["steps"] > 0 and all(int(f["episode_index"]) == 0 for f in frames)
-    env = gym.make("lerobot_tact/KaleidoBoxReorient-v7", max_episode_steps=12)
+    env = gym.make("lerobot_tact/KaleidoBoxReorient-v8", max_episode_steps=12)
     obs, _ = env.reset(seed=meta["operator_seed"], options={"box_position": meta["box_position"]})
     for fr in frames:
         np.testing.assert_allclose(obs["tactile"], fr[OBS_TACTILE].numpy(), atol=1e-6)
@@ -64,7 +64,7 @@ def test_recorded_actions_replay_identically(recorded):
 def test_resume_fills_up_without_duplicates(recorded):
     root, _ = recorded
     s = record(
-        "KaleidoBoxReorient-v7",
+        "KaleidoBoxReorient-v8",
         [0.0],
         3,
         "local/test_rec",
@@ -123,8 +123,8 @@ def test_position_jitter_places_each_box_near_its_nominal_position(tmp_path):
     import gymnasium as gym
 
     kw = dict(keep_failures=True, max_steps=2, video=False, progress=False, position_jitter=0.03)
-    record("KaleidoBoxReorient-v7", [0.1], 3, "local/test_jit", str(tmp_path / "a"), **kw)
-    record("KaleidoBoxReorient-v7", [0.1], 3, "local/test_jit", str(tmp_path / "b"), **kw)
+    record("KaleidoBoxReorient-v8", [0.1], 3, "local/test_jit", str(tmp_path / "a"), **kw)
+    record("KaleidoBoxReorient-v8", [0.1], 3, "local/test_jit", str(tmp_path / "b"), **kw)
     meta = [
         [json.loads(line) for line in (tmp_path / r / "meta" / EPISODES_META).read_text().splitlines()]
         for r in ("a", "b")
@@ -137,7 +137,7 @@ def test_position_jitter_places_each_box_near_its_nominal_position(tmp_path):
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
     first = LeRobotDataset("local/test_jit", root=tmp_path / "a")[0][OBS_IMAGE_HEAD].numpy()
-    env = gym.make("lerobot_tact/KaleidoBoxReorient-v7")
+    env = gym.make("lerobot_tact/KaleidoBoxReorient-v8")
     views = {}
     for p in (placed[0], 0.1):
         obs, _ = env.reset(seed=meta[0][0]["operator_seed"], options={"box_position": p})
@@ -149,7 +149,7 @@ def test_position_jitter_places_each_box_near_its_nominal_position(tmp_path):
 @pytest.mark.parametrize("jitter", [-0.01, float("nan")])
 def test_bad_position_jitter_is_refused(tmp_path, jitter):
     with pytest.raises(TactError, match="position_jitter"):
-        record("KaleidoBoxReorient-v7", [0.0], 1, "local/x", str(tmp_path), position_jitter=jitter)
+        record("KaleidoBoxReorient-v8", [0.0], 1, "local/x", str(tmp_path), position_jitter=jitter)
 
 
 def test_each_episode_records_its_control_rate_and_a_dataset_keeps_one(recorded, tmp_path):
@@ -159,7 +159,7 @@ def test_each_episode_records_its_control_rate_and_a_dataset_keeps_one(recorded,
     assert {m["control_hz"] for m in meta} == {500}
     kw = dict(keep_failures=True, max_steps=2, video=False, progress=False)
     record(
-        "KaleidoBoxReorient-v7",
+        "KaleidoBoxReorient-v8",
         [0.0],
         1,
         "local/test_hz",
@@ -172,5 +172,5 @@ def test_each_episode_records_its_control_rate_and_a_dataset_keeps_one(recorded,
     with pytest.raises(
         TactError, match=r"recorded with control_hz \[100\] \[Hz\]; this recording runs at 500 Hz"
     ):
-        record("KaleidoBoxReorient-v7", [0.0], 2, "local/test_hz", str(tmp_path / "a"), **kw)
+        record("KaleidoBoxReorient-v8", [0.0], 2, "local/test_hz", str(tmp_path / "a"), **kw)
     assert len((tmp_path / "a" / "meta" / EPISODES_META).read_text().splitlines()) == 1  # nothing lost

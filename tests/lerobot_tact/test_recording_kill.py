@@ -81,7 +81,7 @@ def intact_episodes(root) -> tuple[int, dict]:
 
 def rerun_completes(root, kept_actions: dict) -> None:
     s = record(
-        "KaleidoBoxReorient-v7",
+        "KaleidoBoxReorient-v8",
         [0.0],
         EPISODES,
         REPO,

@@ -446,7 +446,7 @@ def test_a_trial_job_names_its_checkpoint_env_and_options_and_the_runs_to_train_
     job = study.trial_job(red)
     assert job == TrialJob(
         checkpoint=str(study.checkpoint("tact", red["train_seed"])),
-        env_task="KaleidoBoxReorient-v7",
+        env_task="KaleidoBoxReorient-v8",
         trial=red,
         options={"box_position": red["p"], "texture": "checker_red", "size_scale": 1.0, "admittance": True},
         max_episode_steps=3,

@@ -77,7 +77,7 @@ def test_malformed_and_out_of_order_datagrams_are_dropped(link):
 
 def test_robot_follows_the_stream_and_holds_when_it_goes_stale_or_jumps(link):
     rx, send = link
-    env = gym.make("lerobot_tact/KaleidoBoxReorient-v7", max_episode_steps=200)
+    env = gym.make("lerobot_tact/KaleidoBoxReorient-v8", max_episode_steps=200)
     env.reset(seed=0, options={"box_position": 0.2})
     base = env.unwrapped
     rest = base.rest_action.astype(float)

@@ -118,12 +118,12 @@ def test_errors():
 @pytest.mark.parametrize(
     ("task", "batch_size"),
     [
-        ("KaleidoBoxReorient-v7", 1),
-        ("KaleidoBoxLift-v7", 1),
-        ("KaleidoBoxCarry-v7", 1),
+        ("KaleidoBoxReorient-v8", 1),
+        ("KaleidoBoxLift-v8", 1),
+        ("KaleidoBoxCarry-v8", 1),
         # Passes on its own (27 s); inside the full suite both forkserver workers spun at 95 % CPU for minutes
         # (not understood yet), so the async batch runs with the slow tests.
-        pytest.param("KaleidoBoxReorient-v7", 2, marks=pytest.mark.slow),
+        pytest.param("KaleidoBoxReorient-v8", 2, marks=pytest.mark.slow),
     ],
 )
 def test_lerobot_eval_runs_replay_in_kaleido_box(tmp_path, task, batch_size):
