@@ -27,6 +27,7 @@ import os
 import pathlib
 import re
 import shutil
+import signal
 import subprocess
 import sys
 import threading
@@ -349,7 +350,8 @@ def run_logged_patiently(cmd: list[str], log: str | os.PathLike, grace: float = 
     finish what it is saving and exit before it is terminated, and then the interrupt goes on.
 
     Raises:
-        TactError: if the command exits with a non-zero status.
+        KeyboardInterrupt: on Ctrl-C, also when the child exits from its SIGINT (status 130) first.
+        TactError: if the command exits with any other non-zero status.
     """
     from lerobot_tact.errors import TactError
 
@@ -367,6 +369,10 @@ def run_logged_patiently(cmd: list[str], log: str | os.PathLike, grace: float = 
                 proc.terminate()
                 proc.wait()
             raise
+    if rc in (128 + signal.SIGINT, -signal.SIGINT):  # how record and reproduce exit on Ctrl-C
+        # The child took the Ctrl-C and saved before this process ran its own SIGINT handler (the signal
+        # may land on another thread of this process first): the run was interrupted, it did not fail.
+        raise KeyboardInterrupt
     if rc != 0:
         raise TactError(f"{' '.join(cmd[:4])} failed with exit status {rc}; see {log}")
 

@@ -13,6 +13,7 @@ from lerobot.utils.logging_utils import AverageMeter, MetricsTracker
 from tqdm import tqdm
 
 from lerobot_tact.commands import demo
+from lerobot_tact.errors import TactError
 
 
 def feed_in_chunks(filt, text, size=37):
@@ -137,6 +138,13 @@ def test_run_logged_patiently_raises_on_failure_naming_the_log(tmp_path):
     with pytest.raises(TactError, match="exit status 4"):
         demo.run_logged_patiently([sys.executable, "-c", "import sys; sys.exit(4)"], log)
     assert log.read_text().startswith(sys.executable)
+
+
+@pytest.mark.parametrize("status, error", [(130, KeyboardInterrupt), (1, TactError)])
+def test_a_child_interrupted_by_ctrl_c_is_an_interrupt_not_a_failure(tmp_path, status, error):
+    """A child that exits from its SIGINT (130) before this process sees the Ctrl-C is an interrupt."""
+    with pytest.raises(error):
+        demo.run_logged_patiently([sys.executable, "-c", f"raise SystemExit({status})"], tmp_path / "l.log")
 
 
 def test_ctrl_c_lets_the_recording_finish_its_save(tmp_path):
