@@ -316,8 +316,9 @@ class FootDamping:
         held the feet at the plan's split against the body's own weight transfer: in the safety benchmark
         (``benchmarks/bench_safety.py``, v7) a DCM drifting sideways was followed by a measured ZMP stuck
         5-9 cm from the feet's centre line and a commanded 50/50 split until the robot rolled over one
-        foot's edge. The projection is exact when the ZMP lies between the feet; beyond the outer foot it
-        loads that foot alone and the ZMP saturates at its sole edge. Single support (``w`` 0 or 1, the
+        foot's edge. For side-by-side soles the projection realises every ZMP of their hull exactly (a
+        property test); beyond the outer foot it loads that foot alone and the ZMP saturates at its sole
+        edge; for staggered soles it is one step towards the hull point. Single support (``w`` 0 or 1, the
         other foot may swing) keeps the plan's share.
 
         Args:
