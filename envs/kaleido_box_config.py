@@ -67,6 +67,7 @@ class KaleidoBoxEnvConfig(EnvConfig):
     calibration: str | None = None  # operator calibration JSON (None: HRC defaults)
     render_width: int = 320  # video frame width [px]
     render_height: int = 240  # video frame height [px]
+    render_skin: bool = False  # video frames draw the skin's cells (static discs; a 4x dearer frame)
     ik_backend: str = "fast"  # whole-body IK: fast (mink's QP from MuJoCo Jacobians) or mink
     walking_mode: bool | None = None  # the controller's walking mode; None: on for carry only
     control_hz: int = DEFAULT_CONTROL_HZ  # whole-body controller rate [Hz]: 500 (the paper's), 250, 100, 50

@@ -280,6 +280,8 @@ class KaleidoBoxEnv(gym.Env):
         self._scene: SceneOptions | None = None
         self._head_option = mujoco.MjvOption()
         self._head_option.sitegroup[2] = 0  # the skin discs cost 13 ms per head frame; the policy needs none
+        self._render_option = mujoco.MjvOption()
+        self._render_option.sitegroup[2] = int(o.render_skin)
         self.episode_options: dict = {}
         self._walk_started = False
 
@@ -426,11 +428,11 @@ class KaleidoBoxEnv(gym.Env):
         return status
 
     def render(self):
-        """Viewer-camera RGB frame (H, W, 3) uint8 for videos."""
+        """Viewer-camera RGB frame (H, W, 3) uint8 for videos, the skin's discs drawn iff ``render_skin``."""
         if self.model is None:
             raise TactError("call reset() before render()")
         r = self._renderer(self.render_size)
-        r.update_scene(self.data, names.VIEWER_CAMERA)
+        r.update_scene(self.data, names.VIEWER_CAMERA, scene_option=self._render_option)
         return r.render().copy()
 
     def render_head(self) -> np.ndarray:

@@ -271,6 +271,14 @@ class EnvOptions:
         None, "operator calibration", CalibrationSource(), reset=True, default_doc="None: HRC defaults"
     )
     render_size: tuple[int, int] = option((240, 320), "``render()`` frame size", PixelSize(), unit="px")
+    render_skin: bool = option(
+        False,
+        "``render()`` draws the skin's cells",
+        Flag(),
+        note="static discs that mark where the skin is (touch is not drawn); off, a frame costs about a "
+        "quarter (7 vs 28 ms at 320 x 240, 2-core CPU, Mesa llvmpipe): with them a ``lerobot-eval`` video "
+        "frame cost about as much as the env step",
+    )
     ik_backend: str = option(
         "fast",
         "whole-body IK",

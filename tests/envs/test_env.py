@@ -80,6 +80,25 @@ def test_render_head_gives_the_observations_camera_frame(env):
         KaleidoBoxEnv().render_head()
 
 
+def test_render_draws_the_skin_cells_only_when_asked(env):
+    """``render()`` leaves the skin's discs out by default (a 4x cheaper frame) and draws them on request."""
+    env.reset(seed=0)
+    plain = env.render()
+    skinned = KaleidoBoxEnv(render_skin=True)
+    try:
+        skinned.reset(seed=0)
+        with_discs = skinned.render()
+    finally:
+        skinned.close()
+    assert plain.shape == with_discs.shape == (*env.unwrapped.render_size, 3)
+
+    def green(img):  # the discs' colour (0.35, 0.75, 0.55) under the scene's light
+        r, g, b = (img[..., i].astype(int) for i in range(3))
+        return int(np.sum((g > r + 40) & (g > b + 20)))
+
+    assert green(with_discs) > green(plain) + 50
+
+
 def test_bad_actions_raise_clear_errors(env):
     env.reset(seed=0)
     with pytest.raises(ValueError, match=r"shape \(25,\)"):
