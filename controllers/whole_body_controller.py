@@ -93,7 +93,8 @@ class WholeBodyControllerParams:
             against the DCM error (measured minus planned DCM) beyond ``com_dcm_deadband``, by this share
             of it. Why: with the CoM target restarted from the measured CoM every tick
             (``measured_com_tau`` 0), only the ankles (foot damping) act on a DCM error, and in double
-            support they moved the measured ZMP only about 5 cm from the feet's centre line. A disturbance
+            support they moved the measured ZMP only about 5 cm from the feet's centre line (on v7; that
+            was the wrench distribution's limit, lifted in v8: ``FootDamping.distribute``). A disturbance
             that carried the DCM further (an arm's impact on the box, a flung arm) then carried the robot
             off its feet at 0.1-0.3 m/s with the DCM feedback asking for a ZMP far outside the soles: the
             position-controlled joints produce a ground reaction only when the IK's target asks them to
