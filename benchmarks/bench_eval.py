@@ -51,6 +51,8 @@ import threading
 import time
 from collections.abc import Iterable, Sequence
 
+from lerobot_tact.training import lerobot_eval_command
+
 MAX_EPISODES = 10
 """``lerobot-eval`` writes videos of its first 10 episodes; their frames are the episode lengths."""
 MB = 2**20
@@ -166,19 +168,9 @@ def eval_command(
     ckpt: pathlib.Path, out_dir: pathlib.Path, task: str, episodes: int, batch_size: int, max_steps: int
 ) -> list[str]:
     """The ``lerobot-eval`` command line of one run (LeRobot's default seed, videos and async envs)."""
-    return [
-        sys.executable,
-        "-m",
-        "lerobot.scripts.lerobot_eval",
-        f"--policy.path={ckpt}",
-        "--policy.device=cpu",
-        "--env.type=kaleido_box",
-        f"--env.task={task}",
-        f"--env.episode_length={max_steps}",
-        f"--eval.n_episodes={episodes}",
-        f"--eval.batch_size={batch_size}",
-        f"--output_dir={out_dir}",
-    ]
+    return lerobot_eval_command(
+        ckpt, out_dir, n_episodes=episodes, batch_size=batch_size, episode_length=max_steps, task=task
+    )
 
 
 def child_env() -> dict:

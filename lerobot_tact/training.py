@@ -1,4 +1,7 @@
-"""Run LeRobot's own trainer (``lerobot-train``) as a subprocess: start, resume or skip, with a log file."""
+"""Run LeRobot's own trainer (``lerobot-train``) as a subprocess: start, resume or skip, with a log file.
+
+Also the command line of LeRobot's own evaluator (``lerobot-eval``) on the plugin's env.
+"""
 
 from __future__ import annotations
 
@@ -119,6 +122,56 @@ def lerobot_train(
     run_dir.parent.mkdir(parents=True, exist_ok=True)
     run_logged([sys.executable, "-m", "lerobot.scripts.lerobot_train", *cmd], log, die_with_parent)
     return True
+
+
+def lerobot_eval_command(
+    checkpoint: str | os.PathLike,
+    output_dir: str | os.PathLike,
+    *,
+    n_episodes: int,
+    batch_size: int,
+    episode_length: int,
+    device: str = "cpu",
+    **env_fields,
+) -> list[str]:
+    """The ``lerobot-eval --env.type=kaleido_box`` command line (this interpreter, LeRobot's default seed).
+
+    Args:
+        checkpoint: a ``pretrained_model`` folder (``--policy.path``).
+        output_dir: where ``lerobot-eval`` writes ``eval_info.json`` and the videos.
+        n_episodes: ``--eval.n_episodes``.
+        batch_size: ``--eval.batch_size`` (envs stepped together).
+        episode_length: ``--env.episode_length`` [env steps].
+        device: ``--policy.device``.
+        **env_fields: further ``KaleidoBoxEnvConfig`` fields, each as ``--env.<name>=<value>`` (e.g.
+            ``task="KaleidoBoxLift-v8"``, ``box_position=0.1``).
+    """
+    counts = {"n_episodes": n_episodes, "batch_size": batch_size, "episode_length": episode_length}
+    for name, v in counts.items():
+        if not (isinstance(v, int) and not isinstance(v, bool) and v >= 1):
+            raise TactError(f"{name} = {v!r}; valid: an integer >= 1")
+    if env_fields:
+        import dataclasses
+
+        from lerobot_tact.envs.kaleido_box_config import KaleidoBoxEnvConfig
+
+        known = {f.name for f in dataclasses.fields(KaleidoBoxEnvConfig)}
+        bad = sorted(set(env_fields) - known)
+        if bad:
+            raise TactError(f"unknown kaleido_box env fields {bad}; valid: {', '.join(sorted(known))}")
+    return [
+        sys.executable,
+        "-m",
+        "lerobot.scripts.lerobot_eval",
+        f"--policy.path={checkpoint}",
+        f"--policy.device={device}",
+        "--env.type=kaleido_box",
+        *(f"--env.{k}={v}" for k, v in env_fields.items()),
+        f"--env.episode_length={episode_length}",
+        f"--eval.n_episodes={n_episodes}",
+        f"--eval.batch_size={batch_size}",
+        f"--output_dir={output_dir}",
+    ]
 
 
 def build_replay(

@@ -444,23 +444,13 @@ def _train(args, data_root: pathlib.Path, run_dir: pathlib.Path) -> pathlib.Path
 
 
 def _lerobot_eval(args, ckpt: pathlib.Path, p: float, out_dir: pathlib.Path) -> dict:
-    from lerobot_tact.training import run_logged
+    from lerobot_tact.training import lerobot_eval_command, run_logged
 
     if out_dir.exists():
         shutil.rmtree(out_dir)
-    cmd = [
-        sys.executable,
-        "-m",
-        "lerobot.scripts.lerobot_eval",
-        f"--policy.path={ckpt}",
-        "--policy.device=cpu",
-        "--env.type=kaleido_box",
-        f"--env.box_position={p}",
-        f"--env.episode_length={args.max_steps}",
-        "--eval.n_episodes=1",
-        "--eval.batch_size=1",
-        f"--output_dir={out_dir}",
-    ]
+    cmd = lerobot_eval_command(
+        ckpt, out_dir, n_episodes=1, batch_size=1, episode_length=args.max_steps, box_position=p
+    )
     out_dir.parent.mkdir(parents=True, exist_ok=True)
     log = out_dir.parent / "eval.log"
     print(f"demo: [eval] lerobot-eval --env.type=kaleido_box at p = {p:+.2f} m (log: {log})", flush=True)

@@ -16,6 +16,7 @@ from lerobot_tact import features as ft
 from lerobot_tact.errors import TactError
 from lerobot_tact.policies.replay.configuration_replay import ReplayConfig
 from lerobot_tact.policies.replay.modeling_replay import ReplayPolicy
+from lerobot_tact.training import lerobot_eval_command
 
 LENGTHS = (5, 8, 3)
 
@@ -146,19 +147,7 @@ def test_lerobot_eval_runs_replay_in_kaleido_box(tmp_path, task, batch_size):
     build = [sys.executable, "-m", "lerobot_tact.cli", "build-replay", "--repo-id=local/replay_rest"]
     subprocess.run([*build, f"--root={root}", f"--output-dir={ckpt}"], check=True, env=env, timeout=120)
     out = tmp_path / "eval"
-    cmd = [
-        sys.executable,
-        "-m",
-        "lerobot.scripts.lerobot_eval",
-        f"--policy.path={ckpt}",
-        "--policy.device=cpu",
-        "--env.type=kaleido_box",
-        f"--env.task={task}",
-        "--env.episode_length=3",
-        "--eval.n_episodes=2",
-        f"--eval.batch_size={batch_size}",
-        f"--output_dir={out}",
-    ]
+    cmd = lerobot_eval_command(ckpt, out, n_episodes=2, batch_size=batch_size, episode_length=3, task=task)
     proc = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=240)
     assert proc.returncode == 0, proc.stderr[-4000:]
     info = json.loads((out / "eval_info.json").read_text())["overall"]
