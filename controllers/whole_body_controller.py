@@ -299,7 +299,8 @@ class WholeBodyController:
             self._ff_bias = np.zeros(sim_model.nv)
         self._pelvis = sim_model.body(names.BASE_BODY).id
         sole_geom = ik_model.geom(names.SOLE_GEOMS[SIDES[0]])
-        self._sole_half = ik_model.geom_size[sole_geom.id][:2].copy()  # sole rectangle half sizes [m]
+        h = ik_model.geom_size[sole_geom.id][:2]  # sole rectangle half sizes [m]
+        self._sole_corners = np.array([[sx * h[0], sy * h[1]] for sx in (-1, 1) for sy in (-1, 1)])
         self._ft = {
             s: (
                 sim_model.sensor(names.ANKLE_FORCE_SENSORS[s]).adr[0],
@@ -502,8 +503,7 @@ class WholeBodyController:
         n = float(np.hypot(heading[0], heading[1]))
         c, s_ = (heading / n) if n > 0 else (1.0, 0.0)
         R = np.array([[c, -s_], [s_, c]])  # heading frame -> world (horizontal)
-        h = self._sole_half
-        corners = np.array([[sx * h[0], sy * h[1]] for sx in (-1, 1) for sy in (-1, 1)])
+        corners = self._sole_corners  # (4, 2) in the sole frame [m]
         pts = np.concatenate([feet[s][:2, 3] + corners @ feet[s][:2, :2].T for s in SIDES]) @ R
         return R, pts.min(axis=0), pts.max(axis=0)
 
