@@ -155,7 +155,8 @@ def record(
     """Record scripted demonstrations (see the module docstring).
 
     Args:
-        task: gym task (``KaleidoBoxReorient-v8``, ``KaleidoBoxLift-v8`` or ``KaleidoBoxCarry-v8``).
+        task: gym task (``KaleidoBoxReorient-v8``, ``KaleidoBoxLift-v8`` or ``KaleidoBoxCarry-v8``) or its
+            task name (``reorient``, ``lift``, ``carry``).
         positions: box positions p [m].
         episodes_per_position: demonstrations to keep per position.
         repo_id: dataset repo id (e.g. ``local/kaleido_box_reorient``).
@@ -187,17 +188,18 @@ def record(
     from tqdm import tqdm
 
     import lerobot_tact  # noqa: F401  (gym ids)
-    from lerobot_tact.envs.registration import GYM_TASKS, gym_id
+    from lerobot_tact.envs.registration import GYM_TASKS, TASK_GYM_IDS, gym_id
     from lerobot_tact.envs.timing import DEFAULT_CONTROL_HZ
     from lerobot_tact.teleop.scripted import LiftOperator, ReorientOperator, run_episode
 
-    name = task.split("/", 1)[-1]
+    name = TASK_GYM_IDS.get(task, task).split("/", 1)[-1]
     kind = GYM_TASKS.get(name, (None,))[0]
     operators = {"reorient": ReorientOperator, "lift": LiftOperator, "carry": LiftOperator}
     if kind not in operators:
         raise TactError(
             f"scripted recording supports "
-            f"{', '.join(n for n, (k, _) in GYM_TASKS.items() if k in operators)}, got {task!r}"
+            f"{', '.join(n for n, (k, _) in GYM_TASKS.items() if k in operators)} "
+            f"(or {', '.join(operators)}), got {task!r}"
         )
     if box_widths is not None:
         if kind not in ("lift", "carry"):

@@ -152,6 +152,20 @@ def test_bad_position_jitter_is_refused(tmp_path, jitter):
         record("KaleidoBoxReorient-v8", [0.0], 1, "local/x", str(tmp_path), position_jitter=jitter)
 
 
+@pytest.mark.parametrize("task", ["lift", "lerobot_tact/KaleidoBoxLift-v8", "KaleidoBoxLift-v8"])
+def test_a_task_is_named_by_its_gym_id_or_its_task_name(tmp_path, task):
+    # The task resolves (the box widths are accepted as a lift's), so the next check is the one that fails.
+    with pytest.raises(TactError, match="episodes_per_position"):
+        record(task, [0.0], 0, "local/x", str(tmp_path), box_widths=[0.27])
+
+
+def test_an_unknown_task_is_refused_with_the_tasks_that_record(tmp_path):
+    with pytest.raises(
+        TactError, match=r"supports KaleidoBoxReorient-v8, .* \(or reorient, lift, carry\), got 'push'"
+    ):
+        record("push", [0.0], 1, "local/x", str(tmp_path))
+
+
 def test_each_episode_records_its_control_rate_and_a_dataset_keeps_one(recorded, tmp_path):
     """The metadata says at which controller rate a demonstration ran; resuming at another rate is refused."""
     root, _ = recorded
