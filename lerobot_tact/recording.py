@@ -215,7 +215,7 @@ def record(
     if max_steps < 1:
         raise TactError(f"max_steps must be >= 1 [env steps], got {max_steps}")
     root_path = pathlib.Path(root) if root else HF_LEROBOT_HOME / repo_id
-    env = gym.make(gym_id(task), tactile_mode=tactile_mode, max_episode_steps=max_steps, **(env_kwargs or {}))
+    env = gym.make(gym_id(name), tactile_mode=tactile_mode, max_episode_steps=max_steps, **(env_kwargs or {}))
     base = env.unwrapped
     features = dataset_features(tactile_mode, obs_shape(base), video)
     try:

@@ -7,7 +7,7 @@ import pytest
 
 from lerobot_tact.errors import TactError
 from lerobot_tact.features import ACTION_NAMES, OBS_IMAGE_HEAD, OBS_TACTILE, STATE_NAMES
-from lerobot_tact.recording import EPISODES_META, SKIN_LAYOUT_FILE, record
+from lerobot_tact.recording import EPISODES_META, SKIN_LAYOUT_FILE, read_episode_meta, record
 
 
 @pytest.fixture(scope="module")
@@ -157,6 +157,19 @@ def test_a_task_is_named_by_its_gym_id_or_its_task_name(tmp_path, task):
     # The task resolves (the box widths are accepted as a lift's), so the next check is the one that fails.
     with pytest.raises(TactError, match="episodes_per_position"):
         record(task, [0.0], 0, "local/x", str(tmp_path), box_widths=[0.27])
+
+
+def test_a_task_named_by_its_task_name_records_that_task(tmp_path):
+    from lerobot_tact.envs.scene import BOX_MASS_DRAW
+
+    root = tmp_path / "ds"
+    summary = record(
+        "lift", [0.0], 1, "local/by_name", str(root), max_steps=2, keep_failures=True, progress=False
+    )
+    assert summary.kept == 1
+    (meta,) = read_episode_meta(root)
+    lo, hi = BOX_MASS_DRAW["lift"]  # the lift's fragile box, not the reorientation's
+    assert lo <= meta["box_mass"] <= hi
 
 
 def test_an_unknown_task_is_refused_with_the_tasks_that_record(tmp_path):
