@@ -14,6 +14,7 @@ import pytest
 
 from lerobot_tact import features as ft
 from lerobot_tact.policies.tact.skin_graph import SkinLayout
+from lerobot_tact.training import lerobot_eval_command
 
 IMAGE_HW = (32, 40)
 LEROBOT_TRAIN = shutil.which("lerobot-train", path=str(Path(sys.executable).parent)) or shutil.which(
@@ -242,17 +243,7 @@ def test_checkpoint_trained_with_amp_evaluates_in_lerobot_eval(tmp_path):
     model_dir = out / "checkpoints" / "000001" / "pretrained_model"
     assert json.loads((model_dir / "config.json").read_text())["use_amp"] is True
     eval_out = tmp_path / "eval"
-    cmd = [
-        sys.executable,
-        "-m",
-        "lerobot.scripts.lerobot_eval",
-        f"--policy.path={model_dir}",
-        "--env.type=kaleido_box",
-        "--env.episode_length=3",
-        "--eval.n_episodes=1",
-        "--eval.batch_size=1",
-        f"--output_dir={eval_out}",
-    ]
+    cmd = lerobot_eval_command(model_dir, eval_out, n_episodes=1, batch_size=1, episode_length=3)
     env = {**os.environ, "HF_HUB_OFFLINE": "1", "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")}
     proc = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stderr[-4000:]
