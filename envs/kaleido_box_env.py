@@ -37,7 +37,7 @@ from lerobot_tact.envs.scene import (
 )
 from lerobot_tact.envs.skin import Skin
 from lerobot_tact.envs.skin_layout import default_skin_layout
-from lerobot_tact.envs.tasks import LiftTask, ReorientTask, TaskStatus
+from lerobot_tact.envs.tasks import BagHugTask, LiftTask, ReorientTask, TaskStatus, bag_lobes
 from lerobot_tact.envs.timing import (
     DEFAULT_CONTROL_HZ,
     ENV_DT,
@@ -97,7 +97,10 @@ not define a rotation: that wrist keeps its previous orientation command (``info
 TOUCH_MAX = 50.0
 """Upper bound of the touch intensity in the observation space [kPa] (the skin saturates below 40 kPa)."""
 
-TASK_NAMES = ("reorient", "lift", "carry")
+TASK_NAMES = ("reorient", "lift", "carry", "bag_hug")
+
+TASK_OBJECTS = {"reorient": "reorient", "lift": "lift", "carry": "lift", "bag_hug": "bag"}
+"""Env task -> its object (``SceneOptions.box``): the reorientation box, the lift box or the soft bag."""
 
 
 @functools.lru_cache(maxsize=16)
@@ -245,7 +248,7 @@ class KaleidoBoxEnv(gym.Env):
         self.options = EnvOptions(**options)  # checked; control_hz an int, the sizes tuples of ints
         o = self.options
         self.task_name = task
-        self._box_kind = "reorient" if task == "reorient" else "lift"
+        self._box_kind = TASK_OBJECTS[task]
         self.ik_backend = o.ik_backend
         self.walking_mode = task == "carry" if o.walking_mode is None else bool(o.walking_mode)
         self.control_hz = o.control_hz
@@ -256,7 +259,8 @@ class KaleidoBoxEnv(gym.Env):
         self.image_size = o.image_size
         self.render_size = o.render_size
         self._defaults = o.reset_defaults()
-        self.task = LiftTask() if task in ("lift", "carry") else ReorientTask()
+        tasks = {"reorient": ReorientTask, "lift": LiftTask, "carry": LiftTask, "bag_hug": BagHugTask}
+        self.task = tasks[task]()
         self.task_description = self.task.description + (
             " Keep holding it while walking." if task == "carry" else ""
         )
@@ -301,7 +305,7 @@ class KaleidoBoxEnv(gym.Env):
         if opts["box_mass"] is None:
             opts["box_mass"] = float(rng.uniform(*BOX_MASS_DRAW[self._box_kind]))
         if opts["box_friction"] is None:
-            opts["box_friction"] = float(rng.uniform(*BOX_FRICTION_DRAW))
+            opts["box_friction"] = float(rng.uniform(*BOX_FRICTION_DRAW[self._box_kind]))
         if opts["sponge_stiffness"] is None:
             lo, hi = np.log(SPONGE_STIFFNESS_DRAW)
             opts["sponge_stiffness"] = float(np.exp(rng.uniform(lo, hi)))
@@ -336,7 +340,8 @@ class KaleidoBoxEnv(gym.Env):
         )
         m, d = self.model, self.data
         mujoco.mj_resetDataKeyframe(m, d, m.key(names.KEYFRAME_STAND).id)
-        box_adr = m.jnt_qposadr[m.joint(names.BOX_JOINT).id]
+        root = names.BAG_JOINT if self._box_kind == "bag" else names.BOX_JOINT
+        box_adr = m.jnt_qposadr[m.joint(root).id]
         d.qpos[box_adr + 1] = opts["box_position"]
         mujoco.mj_forward(m, d)
         self.controller.reset(d)
@@ -496,12 +501,34 @@ class KaleidoBoxEnv(gym.Env):
         """
         m = self.model
         ref = _compiled_scene(self._scene)
+        if self._box_kind == "bag":
+            self._set_bag_physics(ref, mass, friction, stiffness)
+            return
         b = m.body(names.BOX_BODY).id
         g = m.geom(names.BOX_GEOM).id
         m.body_mass[b] = mass
         m.body_inertia[b] = ref.body_inertia[b] * (mass / ref.body_mass[b])
         m.geom_friction[g, 0] = friction
         m.geom_solref[g, 0] = SPONGE_SOLREF[0] / math.sqrt(stiffness)
+        mujoco.mj_setConst(m, self.data)
+
+    def _set_bag_physics(self, ref: mujoco.MjModel, mass: float, friction: float, stiffness: float) -> None:
+        """The bag's share of ``_set_box_physics``.
+
+        Every body of the bag (core and lobes) scaled to the total ``mass``, the film's friction on every
+        lobe, the lobes' springs scaled by ``stiffness`` and their damping by the square root of stiffness
+        times mass, so the damping ratio stays ``soft_bag.LOBE_DAMPING_RATIO``.
+        """
+        m = self.model
+        lobes = bag_lobes(m)
+        bodies = np.r_[m.body(names.BAG_BODY).id, m.geom_bodyid[lobes.geoms]]
+        scale = mass / ref.body_mass[bodies].sum()
+        m.body_mass[bodies] = ref.body_mass[bodies] * scale
+        m.body_inertia[bodies] = ref.body_inertia[bodies] * scale
+        m.geom_friction[lobes.geoms, 0] = friction
+        m.jnt_stiffness[lobes.joints] = ref.jnt_stiffness[lobes.joints] * stiffness
+        dofs = m.jnt_dofadr[lobes.joints]
+        m.dof_damping[dofs] = ref.dof_damping[dofs] * math.sqrt(stiffness * scale)
         mujoco.mj_setConst(m, self.data)
 
     def _renderer(self, size):

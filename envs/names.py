@@ -80,6 +80,13 @@ BOX_JOINT = "box_root"
 BOX_GEOM = "box"
 FLOOR_GEOM = "floor"
 
+BAG_BODY = "bag"
+BAG_JOINT = "bag_root"
+BAG_CORE_GEOM = "bag_core"
+BAG_LOBE = "bag_lobe"
+"""The soft bag (``envs/soft_bag.py``): its core body and free joint, and the stem of its lobes' bodies,
+slide joints and sphere geoms (``bag_lobe0``, ``bag_lobe1``, ...)."""
+
 ROBOT_GEOM_GROUP = 1
 SKIN_MESH_GEOM_GROUP = 4
 WORLD_GEOM_GROUP = 0

@@ -246,20 +246,21 @@ class EnvOptions:
         unit="kg",
         reset=True,
         default_doc=f"None: drawn, {_draw(BOX_MASS_DRAW['reorient'])} (reorient), "
-        f"{_draw(BOX_MASS_DRAW['lift'])} (lift)",
+        f"{_draw(BOX_MASS_DRAW['lift'])} (lift), {_draw(BOX_MASS_DRAW['bag'])} (bag)",
         note="``scene.BOX_MASS_DRAW``",
     )
     box_friction: float | None = option(
         None,
-        "sponge friction coefficient",
+        "sponge (bag: film) friction coefficient",
         Interval(*BOX_FRICTION_RANGE),
         reset=True,
-        default_doc=f"None: drawn, {_draw(BOX_FRICTION_DRAW)}",
+        default_doc=f"None: drawn, {_draw(BOX_FRICTION_DRAW['lift'])} (boxes), "
+        f"{_draw(BOX_FRICTION_DRAW['bag'])} (bag)",
         note="``scene.BOX_FRICTION_DRAW``",
     )
     sponge_stiffness: float | None = option(
         None,
-        "scale of the sponge's contact stiffness",
+        "scale of the sponge's contact stiffness (bag: of its lobes' springs)",
         Interval(*SPONGE_STIFFNESS_RANGE),
         reset=True,
         default_doc=f"None: drawn, log-{_draw(SPONGE_STIFFNESS_DRAW)}",

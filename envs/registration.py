@@ -13,6 +13,7 @@ GYM_TASKS = {
     "KaleidoBoxReorient-v8": ("reorient", 300),
     "KaleidoBoxLift-v8": ("lift", 250),
     "KaleidoBoxCarry-v8": ("carry", 450),
+    "KaleidoBagHug-v1": ("bag_hug", 300),
 }
 """Gym task id -> (env task, default max_episode_steps at 10 Hz)."""
 

@@ -16,6 +16,7 @@ import numpy as np
 from lerobot_tact.envs import names
 from lerobot_tact.envs.skin import add_skin_to_spec
 from lerobot_tact.envs.skin_layout import SkinLayout, default_skin_layout
+from lerobot_tact.envs.soft_bag import BAG_MASS, BAG_SIZE, BagParams, add_bag_to_spec
 from lerobot_tact.errors import TactError
 
 TABLE_HEIGHT = 0.76
@@ -27,9 +28,10 @@ TABLE_SIZE = (0.70, 1.20)
 TABLE_NEAR_EDGE_X = 0.24
 """x of the table's near edge [m]: 13 cm clear of the standing robot's thighs."""
 
-BOX_X = {"reorient": 0.34, "lift": 0.35}
-"""x of the box centre per task box [m]: the reorientation box's upper side faces and the lift box's side
-faces are within the arms' reach (0.55 m from a shoulder 1.43 m above the floor) of the standing robot."""
+BOX_X = {"reorient": 0.34, "lift": 0.35, "bag": 0.45}
+"""x of the object's centre per task object [m]: the reorientation box's upper side faces and the lift box's
+side faces are within the arms' reach (0.55 m from a shoulder 1.43 m above the floor) of the standing robot;
+the bag's near side is 3 cm in from the table's near edge, its sides within the forearms' reach."""
 
 REORIENT_BOX_SIZE = (0.14, 0.12, 0.40)
 """Reorientation box (depth x, width y, height z) [m]: upright, tall and narrow across the robot, so a push
@@ -54,10 +56,11 @@ BOX_MASS_RANGE = (0.05, 3.0)
 """Allowed box masses [kg] (``SceneOptions.box_mass``; the defaults are the task boxes' own)."""
 
 
-BOX_MASS_DRAW = {"reorient": (0.8, 1.2), "lift": (0.3, 0.5)}
-"""Box masses drawn per episode when ``box_mass`` is unset [kg]: the task box's own +-20 % (reorientation,
-a light cardboard box) and +-25 % (the paper's box, "thin paper folded and glued with sponge on both sides":
-the glue and sponge vary from box to box). The camera cannot see a box's mass."""
+BOX_MASS_DRAW = {"reorient": (0.8, 1.2), "lift": (0.3, 0.5), "bag": (0.7, 1.3)}
+"""Object masses drawn per episode when ``box_mass`` is unset [kg]: the task box's own +-20 % (reorientation,
+a light cardboard box), +-25 % (the paper's box, "thin paper folded and glued with sponge on both sides":
+the glue and sponge vary from box to box) and the bag's +-30 % (how full it is). The camera cannot see an
+object's mass."""
 
 BOX_FRICTION = 1.0
 """Sliding friction coefficient of the box's sponge faces (with ``BOX_PRIORITY`` it governs every contact of
@@ -66,17 +69,19 @@ the box, against the robot's shells and the table alike)."""
 BOX_FRICTION_RANGE = (0.3, 1.5)
 """Allowed ``box_friction`` values."""
 
-BOX_FRICTION_DRAW = (0.8, 1.2)
-"""Box friction coefficients drawn per episode when ``box_friction`` is unset: polyurethane foam against hard
-plastic or lacquered wood, dry, spans about 0.6-1.2 (foam density and surface skin); around the 1.0 that held
-up to v4 (MuJoCo took the larger of the box's 0.9 and the robot's and table's 1.0)."""
+BOX_FRICTION_DRAW = {"reorient": (0.8, 1.2), "lift": (0.8, 1.2), "bag": (0.45, 0.75)}
+"""Friction coefficients drawn per episode when ``box_friction`` is unset, per task object: the boxes'
+polyurethane foam against hard plastic or lacquered wood, dry, spans about 0.6-1.2 (foam density and surface
+skin), around the 1.0 that held up to v4 (MuJoCo took the larger of the box's 0.9 and the robot's and
+table's 1.0); the bag's polyethylene film against the same, 0.4-0.7, around ``soft_bag.BAG_FRICTION``."""
 
 SPONGE_STIFFNESS_RANGE = (0.5, 2.0)
 """Allowed ``sponge_stiffness`` values: the scale of the sponge's contact stiffness (1: ``SPONGE_SOLREF``)."""
 
 SPONGE_STIFFNESS_DRAW = (0.7, 1.4)
 """Sponge stiffness scales drawn per episode (log-uniform) when ``sponge_stiffness`` is unset: open-cell
-polyurethane foams of one kind vary by about a factor of two in compressive modulus with density."""
+polyurethane foams of one kind vary by about a factor of two in compressive modulus with density. For the
+bag, the scale of its lobes' springs (``soft_bag.LOBE_STIFFNESS``): how tightly it is packed."""
 
 BOX_PRIORITY = 1
 """Contact priority of the box geom: its sponge's friction, ``solref`` and ``solimp`` define its contacts
@@ -131,7 +136,8 @@ FLOOR_RENDER_GRID = 0.1
 collision plane is infinite). 0.05 m (up to v1 / v3) drew 4x the quads: 1.5-3 ms more per 96x128 head frame on
 llvmpipe, for pixels within 3/255 of these."""
 
-TASK_BOXES = ("reorient", "lift")
+TASK_BOXES = ("reorient", "lift", "bag")
+"""The task objects: the two boxes and the soft bag (``envs/soft_bag.py``)."""
 
 _TEXTURE_RGB = {
     "sponge": ((0.85, 0.72, 0.35), (0.65, 0.50, 0.20)),
@@ -145,7 +151,8 @@ class SceneOptions:
     """What varies between scenes (each field is validated).
 
     Attributes:
-        box: ``reorient`` (upright box to tip over) or ``lift`` (fragile box to hold up).
+        box: the task object: ``reorient`` (upright box to tip over), ``lift`` (fragile box to hold up) or
+            ``bag`` (the soft bag of ``envs/soft_bag.py``).
         box_width: lift box width [m] (``reorient`` ignores it: set to the default there, so that two
             reorientation scenes are equal, and one compiled model, whatever width was asked for).
         size_scale: scale of all box dimensions (0.92..1.08).
@@ -171,7 +178,7 @@ class SceneOptions:
         if not 0.15 <= self.box_width <= 0.50:
             raise TactError(f"box_width {self.box_width} [m] outside [0.15, 0.50]")
         check_box_mass(self.box_mass)
-        if self.box == "reorient":
+        if self.box in ("reorient", "bag"):
             object.__setattr__(self, "box_width", SceneOptions.box_width)  # frozen dataclass
 
     @property
@@ -179,6 +186,8 @@ class SceneOptions:
         """Full box dimensions (x, y, z) [m]."""
         if self.box == "reorient":
             base = REORIENT_BOX_SIZE
+        elif self.box == "bag":
+            base = BAG_SIZE
         else:
             base = (LIFT_BOX_DEPTH_HEIGHT[0], self.box_width, LIFT_BOX_DEPTH_HEIGHT[1])
         return tuple(self.size_scale * s for s in base)
@@ -188,7 +197,7 @@ class SceneOptions:
         """Box mass [kg]: ``box_mass``, or the task box's own."""
         if self.box_mass is not None:
             return float(self.box_mass)
-        return REORIENT_BOX_MASS if self.box == "reorient" else LIFT_BOX_MASS
+        return {"reorient": REORIENT_BOX_MASS, "lift": LIFT_BOX_MASS, "bag": BAG_MASS}[self.box]
 
 
 STAND_JOINTS = {
@@ -307,6 +316,25 @@ def _add_world(spec: mujoco.MjSpec, opts: SceneOptions) -> None:
         name="box", textures=["", "box_tex"], texrepeat=[1, 1] if opts.texture == "sponge" else [3, 3]
     )
 
+    if opts.box == "bag":
+        _add_bag(spec, opts)
+    else:
+        _add_box(spec, opts)
+
+    cam = spec.worldbody.add_camera(name=names.VIEWER_CAMERA, pos=[2.3, -1.6, 1.8])
+    cam.mode = mujoco.mjtCamLight.mjCAMLIGHT_TARGETBODY
+    cam.targetbody = names.TORSO_BODY
+    cam.fovy = 45
+
+
+def _add_bag(spec: mujoco.MjSpec, opts: SceneOptions) -> None:
+    size = opts.box_size
+    params = BagParams(size=size, mass=opts.mass)
+    add_bag_to_spec(spec, [BOX_X["bag"], 0.0, TABLE_HEIGHT + size[2] / 2 + 0.002], params)
+    spec.option.noslip_iterations = LIFT_NOSLIP_ITERATIONS
+
+
+def _add_box(spec: mujoco.MjSpec, opts: SceneOptions) -> None:
     sx, sy, sz = opts.box_size
     box = spec.worldbody.add_body(name=names.BOX_BODY, pos=[BOX_X[opts.box], 0.0, TABLE_HEIGHT + sz / 2])
     box.add_freejoint(name=names.BOX_JOINT)
@@ -325,11 +353,6 @@ def _add_world(spec: mujoco.MjSpec, opts: SceneOptions) -> None:
     if opts.box == "lift":
         g.condim = LIFT_BOX_CONDIM
         spec.option.noslip_iterations = LIFT_NOSLIP_ITERATIONS
-
-    cam = spec.worldbody.add_camera(name=names.VIEWER_CAMERA, pos=[2.3, -1.6, 1.8])
-    cam.mode = mujoco.mjtCamLight.mjCAMLIGHT_TARGETBODY
-    cam.targetbody = names.TORSO_BODY
-    cam.fovy = 45
 
 
 def build_spec(

@@ -13,6 +13,7 @@ import numpy as np
 
 from lerobot_tact.envs import names
 from lerobot_tact.envs.scene import TABLE_HEIGHT, TABLE_NEAR_EDGE_X, TABLE_SIZE
+from lerobot_tact.errors import TactError
 
 FALL_PELVIS_HEIGHT = 0.60
 """The robot has fallen when its pelvis is below this height [m] (standing: 0.92 m) ..."""
@@ -51,6 +52,20 @@ CRUSH_FORCE = 80.0
 CRUSH_TIME = 0.3
 """A fragile box is crushed when the robot squeezes it with more than this total normal force [N] for longer
 than this [s] (holding 0.4 kg with friction 0.9 needs about 5 N)."""
+
+
+BAG_HOLD_HEIGHT = 0.10
+BAG_HOLD_TIME = 3.0
+"""The bag hug succeeds when the bag's lowest point is this far above the table [m] for this long [s] (the
+lift's thresholds)."""
+
+BAG_SQUEEZED_OUT_HEIGHT = 0.25
+"""The bag is squeezed out when its centre rises this far above the height it was held at [m]: pressed from
+both sides and not from below, a soft bag escapes upwards (it pops out of the hug)."""
+
+BAG_CRUSH_TIME = 0.3
+"""The bag's contents are crushed when a lobe is pressed to the end of its travel (``soft_bag.LOBE_TRAVEL``:
+the contents squeezed flat, the arm against the hard core) for longer than this [s]."""
 
 
 @dataclasses.dataclass
@@ -135,6 +150,67 @@ def robot_box_normal_force(model: mujoco.MjModel, data: mujoco.MjData) -> float:
     for i in range(data.ncon):
         c = data.contact[i]
         other = c.geom2 if c.geom1 == box else c.geom1 if c.geom2 == box else -1
+        if other >= 0 and model.geom_group[other] == names.ROBOT_GEOM_GROUP:
+            mujoco.mj_contactForce(model, data, i, f)
+            total += abs(f[0])
+    return total
+
+
+@dataclasses.dataclass(frozen=True)
+class BagLobes:
+    """Where the bag's lobes are in a compiled model (``bag_lobes``).
+
+    Attributes:
+        geoms: (n,) the lobes' sphere geom ids.
+        joints: (n,) their slide joint ids.
+        qadr: (n,) the slide joints' qpos addresses (the lobe's press is ``-qpos``, >= 0).
+    """
+
+    geoms: np.ndarray
+    joints: np.ndarray
+    qadr: np.ndarray
+
+
+def bag_lobes(model: mujoco.MjModel) -> BagLobes:
+    """The bag's lobes (``bag_lobe0``, ``bag_lobe1``, ...) in ``model``; ``TactError`` if it has none."""
+    geoms, joints = [], []
+    while (g := mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, f"{names.BAG_LOBE}{len(geoms)}")) >= 0:
+        joints.append(model.joint(f"{names.BAG_LOBE}{len(geoms)}").id)
+        geoms.append(g)
+    if not geoms:
+        raise TactError(f"the model has no bag lobes ({names.BAG_LOBE}0, ...)")
+    j = np.array(joints)
+    return BagLobes(np.array(geoms), j, model.jnt_qposadr[j].copy())
+
+
+def bag_state(model: mujoco.MjModel, data: mujoco.MjData, lobes: BagLobes) -> dict:
+    """Bag quantities: core centre, lowest lobe point, deepest lobe press [m], a lobe at its travel's end.
+
+    Also the core's speed [m/s].
+    """
+    core = model.body(names.BAG_BODY).id
+    radius = model.geom_size[lobes.geoms, 0]
+    press = -data.qpos[lobes.qadr]
+    travel = -model.jnt_range[lobes.joints, 0]
+    vel = np.zeros(6)
+    mujoco.mj_objectVelocity(model, data, mujoco.mjtObj.mjOBJ_BODY, core, vel, 0)
+    return {
+        "centre": data.xpos[core].copy(),
+        "lowest": float(np.min(data.geom_xpos[lobes.geoms, 2] - radius)),
+        "deepest_press": float(press.max()),
+        "at_travel_end": bool(np.any(press >= travel - 1e-3)),
+        "lin_speed": float(np.linalg.norm(vel[3:])),
+    }
+
+
+def robot_bag_normal_force(model: mujoco.MjModel, data: mujoco.MjData, lobes: BagLobes) -> float:
+    """Total normal force between robot geoms and the bag's lobes [N] (how hard the robot squeezes it)."""
+    lobes = set(lobes.geoms.tolist())
+    total = 0.0
+    f = np.zeros(6)
+    for i in range(data.ncon):
+        c = data.contact[i]
+        other = c.geom2 if c.geom1 in lobes else c.geom1 if c.geom2 in lobes else -1
         if other >= 0 and model.geom_group[other] == names.ROBOT_GEOM_GROUP:
             mujoco.mj_contactForce(model, data, i, f)
             total += abs(f[0])
@@ -241,4 +317,66 @@ class LiftTask:
         return TaskStatus(success, bool(reason), reason, flags, rewards)
 
 
-TASKS = {"reorient": ReorientTask, "lift": LiftTask}
+class BagHugTask:
+    """Hold the soft bag up with both arms and the chest for ``BAG_HOLD_TIME`` (the paper's plastic bag).
+
+    Success: the bag's lowest point ``BAG_HOLD_HEIGHT`` above the table for ``BAG_HOLD_TIME``, robot standing.
+    Failure: ``dropped`` (fell off the table's height), ``squeezed_out`` (popped up out of the hold,
+    ``BAG_SQUEEZED_OUT_HEIGHT``), ``crushed`` (a lobe pressed flat for ``BAG_CRUSH_TIME``), ``fall``.
+    """
+
+    name = "bag_hug"
+    description = "Hold up the soft bag with both arms from both sides, pressed against the chest."
+
+    def reset(self) -> None:
+        """Clear timers."""
+        self._held_time = 0.0
+        self._crush_time = 0.0
+        self._held_z: float | None = None
+        self.max_held_time = 0.0
+        self._lobes: tuple[mujoco.MjModel, BagLobes] | None = None
+
+    @property
+    def held_time(self) -> float:
+        """How long the bag has now been held up without a break [s]."""
+        return self._held_time
+
+    def evaluate(self, model, data, dt: float) -> TaskStatus:
+        """Evaluate after an env step of length ``dt`` [s]."""
+        if self._lobes is None or self._lobes[0] is not model:
+            self._lobes = (model, bag_lobes(model))
+        lobes = self._lobes[1]
+        s = bag_state(model, data, lobes)
+        fall = robot_fallen(model, data)
+        squeeze = robot_bag_normal_force(model, data, lobes)
+        self._crush_time = self._crush_time + dt if s["at_travel_end"] else 0.0
+        crushed = self._crush_time > BAG_CRUSH_TIME
+        lifted = s["lowest"] > TABLE_HEIGHT + BAG_HOLD_HEIGHT
+        self._held_time = self._held_time + dt if lifted else 0.0
+        self.max_held_time = max(self.max_held_time, self._held_time)
+        if lifted and self._held_z is None:
+            self._held_z = float(s["centre"][2])
+        squeezed_out = self._held_z is not None and s["centre"][2] > self._held_z + BAG_SQUEEZED_OUT_HEIGHT
+        dropped = s["centre"][2] < TABLE_HEIGHT - 0.05 or (not over_table(s["centre"]) and s["lowest"] < 0.5)
+        success = self._held_time >= BAG_HOLD_TIME and not crushed and not fall
+        failures = {"fall": fall, "crushed": crushed, "squeezed_out": squeezed_out, "dropped": dropped}
+        reason = next((name for name, failed in failures.items() if failed), "")
+        flags = {
+            "bag_height": float(s["lowest"] - TABLE_HEIGHT),
+            "squeeze_force": squeeze,
+            "bag_press": s["deepest_press"],
+            "dropped": dropped,
+            "crushed": crushed,
+            "squeezed_out": squeezed_out,
+            "fall": fall,
+            "deep_bend": deep_bend(data),
+        }
+        rewards = {
+            "reward_height": 0.1 * float(np.clip((s["lowest"] - TABLE_HEIGHT) / BAG_HOLD_HEIGHT, 0.0, 1.0)),
+            "reward_success": 1.0 if success else 0.0,
+            "reward_failure": -1.0 if reason else 0.0,
+        }
+        return TaskStatus(success, bool(reason), reason, flags, rewards)
+
+
+TASKS = {"reorient": ReorientTask, "lift": LiftTask, "bag_hug": BagHugTask}

@@ -22,12 +22,14 @@ from __future__ import annotations
 import dataclasses
 import math
 
+import mujoco
 import numpy as np
 
 from lerobot_tact.controllers.retargeting import ArmTarget, ArmTargets
 from lerobot_tact.envs import names
 from lerobot_tact.envs.names import SIDE_NAMES
 from lerobot_tact.envs.skin import TOUCH_CONTACT_THRESHOLD
+from lerobot_tact.envs.tasks import bag_lobes
 from lerobot_tact.errors import TactError
 from lerobot_tact.features import ENV_TACTILE_KEY
 
@@ -46,6 +48,17 @@ about 11 N per arm. Friction alone holds the box from 2 N per arm (0.4 kg, frict
 0.8, the heaviest and slipperiest boxes drawn); a grip near the box's top edges must also stop it pivoting
 about the contacts, and a person grips a fragile box with a few times what friction alone needs (3.5 kPa,
 ~8 N per arm, let the box pivot 34-64 deg in a carry at ``control_hz=50``)."""
+
+
+BAG_GRIP_TOUCH = 12.0
+"""Touch level per arm [kPa, summed over each arm's forearm and wrist cells] the bag hug operator squeezes to:
+about 25 N per arm (a forearm's cells read about 0.47 kPa per newton spread over them). Friction alone holds
+the heaviest, slipperiest bag drawn (1.3 kg, film friction 0.45) from 14 N per arm; a person hugging a soft
+bag presses a good deal more than that, and the chest takes part of the load once the bag is against it."""
+
+BAG_CHEST_TOUCH = 2.0
+"""Summed chest touch [kPa] at which the bag hug operator stops drawing the bag in: about 4 N on the chest,
+a light press that the chest feels (the paper's figure of the bag manipulation shows chest touch)."""
 
 
 def _smooth(u: float) -> float:
@@ -139,9 +152,7 @@ def perceive_box(env, rng: np.random.Generator) -> PerceivedBox:
     This is the only place the scripted operators read the box: what they learn later, they learn through
     the skin, as the paper's operator did through the contact markers of the display.
     """
-    d, m = env.data, env.model
-    true_centre = d.body(names.BOX_BODY).xpos.copy()
-    true_half = m.geom_size[m.geom(names.BOX_GEOM).id].copy()
+    true_centre, true_half = _true_object(env)
     c = PERCEPTION_CLIP
     std = np.array([PERCEPTION_DEPTH_STD, PERCEPTION_LATERAL_STD, PERCEPTION_LATERAL_STD])
     err = np.clip(rng.normal(0.0, 1.0, 3), -c, c) * std
@@ -149,6 +160,18 @@ def perceive_box(env, rng: np.random.Generator) -> PerceivedBox:
     size_err = np.clip(rng.normal(0.0, 1.0, 3), -c, c) * size_std
     half = np.maximum(true_half + size_err / 2, 0.5 * true_half)
     return PerceivedBox(centre=true_centre + err, half=half, error=err)
+
+
+def _true_object(env) -> tuple[np.ndarray, np.ndarray]:
+    """The task object's true centre and half extents (world axes) [m]: the box's, or the bag's lobes'."""
+    d, m = env.data, env.model
+    if mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, names.BAG_BODY) < 0:
+        return d.body(names.BOX_BODY).xpos.copy(), m.geom_size[m.geom(names.BOX_GEOM).id].copy()
+    lobes = bag_lobes(m)
+    r = m.geom_size[lobes.geoms, 0][:, None]
+    pos = d.geom_xpos[lobes.geoms]
+    lo, hi = (pos - r).min(axis=0), (pos + r).max(axis=0)
+    return (lo + hi) / 2.0, (hi - lo) / 2.0
 
 
 # ---------------------------------------------------------------------------------------------- touch
@@ -163,7 +186,9 @@ class TouchSense:
     contacts from the robot's skin (the observation's touch channel), per arm and region:
 
     - ``hold``: forearm and wrist patches (the surfaces that hold and push the box);
-    - ``upper``: the upper-arm patches.
+    - ``upper``: the upper-arm patches;
+
+    and on the chest (``chest_level``).
 
     Args:
         layout: the env's skin layout.
@@ -177,6 +202,7 @@ class TouchSense:
             upper = [f"{s}_upper_arm_a", f"{s}_upper_arm_b"]
             for region, patches in (("hold", hold), ("upper", upper)):
                 self._regions[s, region] = np.concatenate([layout.patch_cells(p) for p in patches])
+        self._chest = layout.patch_cells("chest")
         self.touch = np.zeros(self.n_cells)
 
     def update(self, touch: np.ndarray) -> None:
@@ -192,6 +218,10 @@ class TouchSense:
     def level(self, side: str, region: str = "hold") -> float:
         """Summed touch of a side's region (0 without contact; grows with the press and the contact area)."""
         return float(self.touch[self._regions[side, region]].sum())
+
+    def chest_level(self) -> float:
+        """Summed touch of the chest patch [kPa]."""
+        return float(self.touch[self._chest].sum())
 
     def active(self, side: str, region: str = "hold") -> int:
         """Cells of a side's region above ``TOUCH_CELL_ON``."""
@@ -769,6 +799,180 @@ class LiftOperator(ScriptedOperator):
             z_ax /= np.linalg.norm(z_ax)
             rot = np.column_stack([x_ax, np.cross(z_ax, x_ax), z_ax])
             if self.phase == "reach":  # turn the hand over on the way, not at once
+                rot = _slerp(rest_t.wrist_rot, rot, _smooth(t / pl.t_reach))
+            sides[side] = ArmTarget(elbow=e, wrist=w, wrist_rot=rot, gripper_opening=np.array(0.0))
+        return ArmTargets(**sides)
+
+
+@dataclasses.dataclass(frozen=True)
+class BagHugPlan:
+    """Per-episode plan parameters of the bag hug operator (times [s], distances [m], angles [rad])."""
+
+    t_reach: float
+    settle_time: float
+    lift_time: float
+    open_gap: float
+    grip_touch: float
+    lift_height: float
+    elbow_rise: float
+    forearm_slope: float
+    wrist_ahead: float
+    hand_flare: float
+    chest_touch: float
+    curl: float
+
+
+class BagHugOperator(LiftOperator):
+    """Virtual operator for ``KaleidoBagHug``: both arms around the bag, squeeze, lift, draw it to the chest.
+
+    The paper's second way of holding up the large plastic bag ("hold it with both arms from both sides").
+    As the lift operator (whose grip regulation it shares), it plans from its judgement of the bag
+    (``perceive_box``: the bounding box of the bag's lobes, with a person's error) and acts on touch:
+
+    - **reach**, **close**, **squeeze**: as the lift operator's, with the forearms along the bag's side faces
+      across their widest part (the elbows ``elbow_rise`` above the bag's middle, the forearms sloping down
+      by ``forearm_slope``) and the hands flared out, away from the bag (they have no skin). If the squeeze
+      does not reach its target within ``SQUEEZE_TIMEOUT`` (the soft bag yields, or the leaning body has
+      pushed it aside), the operator settles for the grip it has;
+    - **lift and hug**: the arms raised by ``lift_height`` (the wrists ``curl`` more, turning the forearms up
+      about the elbows), regulating the squeeze by the touch and firming it where the touch fades (the bag
+      slips), as the lift operator does; meanwhile they draw the bag back toward the body at ``PULL_SPEED``
+      until the chest's skin feels it at ``chest_touch`` (``TouchSense.chest_level``) or the upper arms'
+      skin feels it (it is in the arms' embrace), at most ``PULL_LIMIT``. The bag is then held between the
+      forearms and the body, as in the paper's figure of sensor data during the plastic bag manipulation
+      (touch on the chest and a wrist, proximity on the arms around it);
+    - **hold**: kept there, regulating the squeeze, until the episode ends.
+
+    If both arms lose the bag (it dropped), the arms go back down and grip again (at most ``MAX_REGRIPS``
+    times), as the lift operator does.
+
+    Args:
+        env: the (unwrapped) ``KaleidoBoxEnv`` of task ``bag_hug``.
+        rng: source of the human variation.
+        squeeze: scale of the grip's touch target (> 0; 1: ``BAG_GRIP_TOUCH``).
+    """
+
+    PULL_SPEED = 0.06
+    """Speed of the arms drawing the held bag back toward the chest [m/s]."""
+
+    PULL_LIMIT = 0.15
+    """The arms draw the bag back at most this far [m]: from the grip, over the table's edge, to the chest."""
+
+    SQUEEZE_TIMEOUT = 4.0
+    """Squeezing this long [s] without both arms reaching the touch target (the bag yields, or the leaning
+    body has pushed it aside), the operator takes the grip it has as its target and lifts."""
+
+    plan: BagHugPlan | None
+
+    def reset(self) -> None:
+        """Draw this episode's human variation and the operator's judgement of the bag."""
+        rng = self.rng
+        jit = lambda: float(rng.uniform(0.85, 1.15))  # noqa: E731
+        self.plan = BagHugPlan(
+            t_reach=3.2 * jit(),
+            settle_time=0.5 * jit(),
+            lift_time=2.0 * jit(),
+            open_gap=float(rng.uniform(0.05, 0.07)),
+            grip_touch=self.squeeze * float(rng.uniform(0.85, 1.15)) * BAG_GRIP_TOUCH,
+            lift_height=float(rng.uniform(0.20, 0.23)),
+            elbow_rise=float(rng.uniform(0.03, 0.07)),
+            forearm_slope=float(np.deg2rad(rng.uniform(10.0, 20.0))),
+            wrist_ahead=float(rng.uniform(0.03, 0.06)),
+            hand_flare=float(rng.uniform(0.15, 0.25)),
+            chest_touch=float(rng.uniform(0.8, 1.2)) * BAG_CHEST_TOUCH,
+            curl=float(rng.uniform(0.0, 0.03)),
+        )
+        self.box = perceive_box(self.env, rng)
+        self.events = []
+        self.phase = "reach"
+        self._press = dict.fromkeys(SIDE_NAMES, -self.plan.open_gap)
+        self._target = dict.fromkeys(SIDE_NAMES, self.plan.grip_touch)
+        self._in_contact = dict.fromkeys(SIDE_NAMES, False)
+        self._t_phase = 0.0
+        self._settled = 0.0
+        self._lost = 0
+        self._regrips = 0
+        self._lift_u = 0.0
+        self._pull = 0.0
+        self._hugged = False
+        self._settling_for_less = False
+        self._t_last = 0.0
+        self._grip = {}
+
+    def _update(self, t: float) -> None:
+        """Advance the phase from this step's touch (one call per env step)."""
+        pl = self.plan
+        dt = max(t - self._t_last, 0.0)
+        holding = self.phase in ("lift", "hold")
+        if (
+            self.phase == "squeeze"
+            and t - self._t_phase >= self.SQUEEZE_TIMEOUT
+            and all(self.sense.feels(s) for s in SIDE_NAMES)
+            and not self._settling_for_less
+        ):  # cannot reach the feel it wants: settles for the grip it has
+            self._settling_for_less = True
+            self._target = {s: max(self.sense.level(s), TOUCH_CELL_ON) for s in SIDE_NAMES}
+            self._event(t, "squeeze: settles for the grip it has")
+        super()._update(t)  # close, squeeze, lift (with the grip's regulation), hold, re-grip after a drop
+        if self.phase == "close":  # a re-grip starts the hug over
+            self._pull, self._hugged = 0.0, False
+        elif holding and not self._hugged:
+            if self.sense.chest_level() >= pl.chest_touch:
+                self._hugged = True
+                self._event(t, "chest contact")
+            elif any(self.sense.feels(s, "upper") for s in SIDE_NAMES):
+                self._hugged = True
+                self._event(t, "upper arm contact")
+            elif self._pull >= self.PULL_LIMIT:
+                self._hugged = True
+                self._event(t, "pull spent")
+            else:
+                self._pull = min(self._pull + self.PULL_SPEED * dt, self.PULL_LIMIT)
+
+    def robot_targets(self, t: float) -> ArmTargets:
+        """The robot elbow/wrist targets at time ``t`` [s] since the episode start (pelvis frame)."""
+        if self.plan is None:
+            raise TactError("call reset() before asking the operator for targets")
+        self._update(t)
+        pl = self.plan
+        ctrl = self.env.controller
+        centre, half = self._box_in_pelvis()
+        rest = ctrl.retargeter.map(ctrl.rest_action)
+        fore = np.array([np.cos(pl.forearm_slope), 0.0, -np.sin(pl.forearm_slope)])  # elbow -> wrist
+        sides = {}
+        for s in SIDE_NAMES:
+            side = SIDE_NAMES[s]
+            arm = ctrl.robot_arms[side]
+            ysign = 1.0 if s == "l" else -1.0
+            # The forearm lies along the side face across its widest part, the elbow end a little above it.
+            elbow_grasp = np.array(
+                [centre[0] + pl.wrist_ahead - arm.forearm_length * fore[0], 0.0, centre[2] + pl.elbow_rise]
+            )
+            wrist_grasp = elbow_grasp + arm.forearm_length * fore
+            y = centre[1] + ysign * (half[1] + self.SKIN_RADIUS - self._press[s])
+            rest_t = rest.side(side)
+            if self.phase == "reach":
+                u = _smooth(t / pl.t_reach)
+                w = rest_t.wrist + u * (wrist_grasp + [0, y, 0] - rest_t.wrist)
+                e = rest_t.elbow + u * (elbow_grasp + [0, y, 0] - rest_t.elbow)
+            elif self.phase in ("close", "squeeze"):
+                w = wrist_grasp + [0, y, 0]
+                e = elbow_grasp + [0, y, 0]
+            else:
+                # Up by lift_height and in by the pull, the wrists raised ``curl`` more than the elbows: the
+                # forearms turn up about the elbows and cradle the bag toward the chest.
+                u = _smooth(self._lift_u)
+                move = np.array([-self._pull, 0.0, pl.lift_height * u])
+                w = self._to_pelvis(self._grip[s]["wrist"]) + move + [0.0, 0.0, pl.curl * u]
+                e = self._to_pelvis(self._grip[s]["elbow"]) + move
+                w[1], e[1] = y, y
+            x_ax = fore + np.array([0.0, ysign * pl.hand_flare, 0.0])  # flared out, away from the bag
+            x_ax /= np.linalg.norm(x_ax)
+            z_ax = np.array([0.0, ysign, 0.0])
+            z_ax = z_ax - (z_ax @ x_ax) * x_ax
+            z_ax /= np.linalg.norm(z_ax)
+            rot = np.column_stack([x_ax, np.cross(z_ax, x_ax), z_ax])
+            if self.phase == "reach":
                 rot = _slerp(rest_t.wrist_rot, rot, _smooth(t / pl.t_reach))
             sides[side] = ArmTarget(elbow=e, wrist=w, wrist_rot=rot, gripper_opening=np.array(0.0))
         return ArmTargets(**sides)

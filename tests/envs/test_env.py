@@ -247,7 +247,7 @@ def test_box_physics_is_drawn_per_episode_within_the_documented_ranges_and_set_b
         o = info["episode_options"]
         drawn.append((o["box_mass"], o["box_friction"], o["sponge_stiffness"]))
         assert BOX_MASS_DRAW["lift"][0] <= o["box_mass"] <= BOX_MASS_DRAW["lift"][1]
-        assert BOX_FRICTION_DRAW[0] <= o["box_friction"] <= BOX_FRICTION_DRAW[1]
+        assert BOX_FRICTION_DRAW["lift"][0] <= o["box_friction"] <= BOX_FRICTION_DRAW["lift"][1]
         assert SPONGE_STIFFNESS_DRAW[0] <= o["sponge_stiffness"] <= SPONGE_STIFFNESS_DRAW[1]
     assert len(set(drawn)) == 6  # they vary
     _, again = e.reset(seed=3)
