@@ -179,7 +179,7 @@ class KaleidoBoxEnv(gym.Env):
 
     | argument | default | meaning |
     |---|---|---|
-    | ``task`` | ``"reorient"`` | ``reorient``, ``lift`` or ``carry`` |
+    | ``task`` | ``"reorient"`` | ``reorient``, ``lift``, ``carry`` or ``bag_hug`` |
     | ``render_mode`` | ``"rgb_array"`` | ``"rgb_array"`` or None |
     <options table>
 

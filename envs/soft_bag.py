@@ -37,10 +37,11 @@ height of the chest's skin once it is lifted."""
 BAG_MASS = 1.0
 """Total bag mass [kg]: a large bag of clothes or packing material (the paper does not give it)."""
 
-BAG_SHAPE_EXPONENT = 4.0
-"""The lobes lie on the superellipsoid ``sum |x_i / h_i|^e = 1`` of this exponent: a rounded box. A filled bag
-takes the shape of its contents and stands on a flat bottom; on an ellipsoid (e = 2) it stood on a few lobes
-and rolled off toward the robot (2 cm in 0.4 s)."""
+BAG_SHAPE_EXPONENT = 8.0
+"""The lobes lie on the superellipsoid ``sum |x_i / h_i|^e = 1`` of this exponent: a box with rounded edges.
+A filled bag takes the shape of its contents and stands on a flat bottom. On an ellipsoid (e = 2) the bag
+stood on a few lobes and rolled toward the robot (2 cm in 0.4 s); at e = 4 the 0.56 m tall bag tipped over
+against the robot (27 deg); at 8 it stands (1 deg)."""
 
 BAG_LOBES = 64
 """Number of lobes over the ellipsoid: 4-7 cm apart, less than a forearm's 9 cm diameter, so no limb slips

@@ -1,10 +1,11 @@
-"""Success rate of a scripted operator over box positions (and, for lift and carry, box widths).
+"""Success rate of a scripted operator over object positions (and, for lift and carry, box widths).
 
     python examples/operator_sweep.py                    # reorient: p = -0.2..0.2 step 0.02, seeds 0 and 1
     python examples/operator_sweep.py --seeds 0,1,2 --out outputs/operator_sweep.json
     python examples/operator_sweep.py --task lift        # p = -0.04..0.04 step 0.02 x the paper's 3 widths
     python examples/operator_sweep.py --task carry --seeds 0
     python examples/operator_sweep.py --task carry --seeds 0 --control-hz 100   # controller at 100 Hz
+    python examples/operator_sweep.py --task bag_hug --seeds 0,1,2,3   # the soft bag: p = -0.1..0.1 step 0.05
 
 Prints one line per position (and width) and the totals at the study's training positions and over all; with
 ``--out`` also writes every episode's outcome as JSON.
@@ -22,14 +23,29 @@ import lerobot_tact  # noqa: F401  (gym ids)
 from lerobot_tact.envs.registration import TASK_GYM_IDS
 from lerobot_tact.envs.scene import LIFT_BOX_WIDTHS
 from lerobot_tact.envs.timing import DEFAULT_CONTROL_HZ
-from lerobot_tact.study import EVAL_POSITIONS, LIFT_EVAL_POSITIONS, LIFT_TRAIN_POSITIONS, TRAIN_POSITIONS
-from lerobot_tact.teleop.scripted import LiftOperator, ReorientOperator, run_episode
+from lerobot_tact.study import (
+    BAG_EVAL_POSITIONS,
+    BAG_TRAIN_POSITIONS,
+    EVAL_POSITIONS,
+    LIFT_EVAL_POSITIONS,
+    LIFT_TRAIN_POSITIONS,
+    TRAIN_POSITIONS,
+)
+from lerobot_tact.teleop.scripted import BagHugOperator, LiftOperator, ReorientOperator, run_episode
 
 TASKS = {
     # task: (gym id, operator, positions, training positions, widths, episode cap [steps])
     "reorient": (TASK_GYM_IDS["reorient"], ReorientOperator, EVAL_POSITIONS, TRAIN_POSITIONS, (None,), 150),
     "lift": (TASK_GYM_IDS["lift"], LiftOperator, LIFT_EVAL_POSITIONS, LIFT_TRAIN_POSITIONS, None, 150),
     "carry": (TASK_GYM_IDS["carry"], LiftOperator, LIFT_EVAL_POSITIONS, LIFT_TRAIN_POSITIONS, None, 300),
+    "bag_hug": (
+        TASK_GYM_IDS["bag_hug"],
+        BagHugOperator,
+        BAG_EVAL_POSITIONS,
+        BAG_TRAIN_POSITIONS,
+        (None,),
+        300,
+    ),
 }
 
 

@@ -190,11 +190,16 @@ def record(
     import lerobot_tact  # noqa: F401  (gym ids)
     from lerobot_tact.envs.registration import GYM_TASKS, TASK_GYM_IDS, gym_id
     from lerobot_tact.envs.timing import DEFAULT_CONTROL_HZ
-    from lerobot_tact.teleop.scripted import LiftOperator, ReorientOperator, run_episode
+    from lerobot_tact.teleop.scripted import BagHugOperator, LiftOperator, ReorientOperator, run_episode
 
     name = TASK_GYM_IDS.get(task, task).split("/", 1)[-1]
     kind = GYM_TASKS.get(name, (None,))[0]
-    operators = {"reorient": ReorientOperator, "lift": LiftOperator, "carry": LiftOperator}
+    operators = {
+        "reorient": ReorientOperator,
+        "lift": LiftOperator,
+        "carry": LiftOperator,
+        "bag_hug": BagHugOperator,
+    }
     if kind not in operators:
         raise TactError(
             f"scripted recording supports "

@@ -76,6 +76,13 @@ LIFT_UNSEEN_WIDTH = 0.35
 LIFT_TRAIN_POSITIONS = (-0.04, 0.0, 0.04)
 """Lift demonstrations' box positions [m]: 9 at each, 3 per seen width (the paper placed boxes at random)."""
 
+BAG_TRAIN_POSITIONS = (-0.1, 0.0, 0.1)
+"""Positions of the bag hug's demonstrations [m]: the reorientation's (the paper's bag was placed by hand)."""
+
+BAG_EVAL_POSITIONS = tuple(round(-0.1 + 0.05 * i, 2) for i in range(5))
+"""Bag hug evaluation positions [m]: -0.1..0.1 step 0.05, the training positions and two between them (the
+0.44 m wide bag leaves the arms less room to the side than the boxes)."""
+
 LIFT_EVAL_POSITIONS = tuple(round(-0.04 + 0.01 * i, 2) for i in range(9))
 """Lift evaluation positions [m]: -0.04..0.04 step 0.01, the training positions and six between them.
 

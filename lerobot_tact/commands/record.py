@@ -13,7 +13,9 @@ from lerobot_tact.envs.timing import DEFAULT_CONTROL_HZ
 def add_parser(subparsers) -> argparse.ArgumentParser:
     """Add the ``record`` subcommand."""
     p = subparsers.add_parser("record", help="record scripted demonstrations into a LeRobotDataset")
-    p.add_argument("--task", default=TASK_GYM_IDS["reorient"], help="gym task id, or reorient / lift / carry")
+    p.add_argument(
+        "--task", default=TASK_GYM_IDS["reorient"], help="gym task id, or reorient / lift / carry / bag_hug"
+    )
     p.add_argument(
         "--positions", type=float_list, default=[-0.1, 0.0, 0.1], help="box positions p [m], e.g. -0.1,0,0.1"
     )

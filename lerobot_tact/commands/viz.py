@@ -54,7 +54,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     src.add_argument("--policy-path", help="checkpoint folder (pretrained_model) to roll out in the env")
     p.add_argument("--root", default=None, help="dataset folder (default: $HF_LEROBOT_HOME/<repo-id>)")
     p.add_argument("--episode", type=int, default=0, help="dataset episode index (default: 0)")
-    p.add_argument("--task", default="reorient", help="rollout task: reorient, lift or carry")
+    p.add_argument("--task", default="reorient", help="rollout task: reorient, lift, carry or bag_hug")
     p.add_argument("--seed", type=int, default=0, help="rollout env seed")
     p.add_argument("--steps", type=int, default=100, help="rollout length limit [env steps]")
     p.add_argument("--device", default="cpu", help="torch device of the policy (rollout)")
@@ -431,7 +431,7 @@ def record_rollout(
     Args:
         policy_path: checkpoint folder.
         output: the .rrd file to write.
-        task: ``reorient``, ``lift`` or ``carry``.
+        task: ``reorient``, ``lift``, ``carry`` or ``bag_hug``.
         seed: env reset seed.
         steps: episode length limit [env steps].
         device: torch device of the policy.

@@ -855,7 +855,7 @@ class BagHugOperator(LiftOperator):
     PULL_SPEED = 0.06
     """Speed of the arms drawing the held bag back toward the chest [m/s]."""
 
-    PULL_LIMIT = 0.15
+    PULL_LIMIT = 0.22
     """The arms draw the bag back at most this far [m]: from the grip, over the table's edge, to the chest."""
 
     SQUEEZE_TIMEOUT = 4.0

@@ -18,7 +18,7 @@ def env():
     e.close()
 
 
-@pytest.mark.parametrize("task", ["reorient", "lift", "carry"])
+@pytest.mark.parametrize("task", ["reorient", "lift", "carry", "bag_hug"])
 def test_check_env_passes(task):
     from gymnasium.utils.env_checker import check_env
 

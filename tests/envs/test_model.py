@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from lerobot_tact.envs import names
-from lerobot_tact.envs.scene import compile_scene
+from lerobot_tact.envs.scene import SceneOptions, compile_scene
 from lerobot_tact.features import IMAGE_SHAPE
 
 # Constant-name suffix (or prefix) -> MuJoCo element type the names must exist as.
@@ -30,8 +30,13 @@ NOT_ELEMENT_NAMES = {
     "SIDE_PREFIXES",
     "ARM_JOINT_NAMES",
     "LEG_JOINT_NAMES",
+    "BAG_LOBE",
 }
-"""String constants of `names` that are not model element names (side prefixes and names, joint stems)."""
+"""String constants of `names` that are not model element names (side prefixes and names, joint and lobe
+stems)."""
+
+BAG_SCENE_ONLY = "BAG_"
+"""Constants whose elements only the bag scene has (``SceneOptions(box="bag")``)."""
 
 STAND_SECONDS = 10.0
 
@@ -90,6 +95,7 @@ def _robot_bodies(model):
 def test_every_name_exists_as_the_right_element(model):
     consts = _named_constants()
     assert len(consts) > 50
+    bag_model = compile_scene(SceneOptions(box="bag"))
     missing = []
     for const, name in consts:
         obj = _element_type(const)
@@ -97,9 +103,13 @@ def test_every_name_exists_as_the_right_element(model):
             f"names.{const} = {name!r}: cannot tell its element type; end the constant's "
             f"name with one of {sorted(ELEMENT_OF_SUFFIX)} or add it to NOT_ELEMENT_NAMES"
         )
-        if mujoco.mj_name2id(model, obj, name) < 0:
+        scene = bag_model if const.startswith(BAG_SCENE_ONLY) else model
+        if mujoco.mj_name2id(scene, obj, name) < 0:
             missing.append(f"names.{const}: {obj.name} {name!r}")
     assert not missing, "not in the compiled scene: " + ", ".join(missing)
+    lobe = f"{names.BAG_LOBE}0"
+    for obj in (mujoco.mjtObj.mjOBJ_BODY, mujoco.mjtObj.mjOBJ_JOINT, mujoco.mjtObj.mjOBJ_GEOM):
+        assert mujoco.mj_name2id(bag_model, obj, lobe) >= 0, f"the bag scene has no {obj.name} {lobe!r}"
 
 
 def test_each_actuated_joint_has_a_position_actuator_and_a_jointpos_sensor(model):

@@ -83,8 +83,8 @@ def test_the_docstring_table_lists_exactly_the_env_arguments():
     assert tuple(rows) == ENV_ARGUMENTS
     assert "<options table>" not in doc
     assert (
-        "| ``box_mass`` | None: drawn, U(0.8, 1.2) (reorient), U(0.3, 0.5) (lift) | box mass [kg]: 0.05..3"
-        in doc
+        "| ``box_mass`` | None: drawn, U(0.8, 1.2) (reorient), U(0.3, 0.5) (lift), U(0.7, 1.3) (bag) "
+        "| box mass [kg]: 0.05..3" in doc
     )
 
 

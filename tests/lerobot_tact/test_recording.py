@@ -174,7 +174,8 @@ def test_a_task_named_by_its_task_name_records_that_task(tmp_path):
 
 def test_an_unknown_task_is_refused_with_the_tasks_that_record(tmp_path):
     with pytest.raises(
-        TactError, match=r"supports KaleidoBoxReorient-v8, .* \(or reorient, lift, carry\), got 'push'"
+        TactError,
+        match=r"supports KaleidoBoxReorient-v8, .* \(or reorient, lift, carry, bag_hug\), got 'push'",
     ):
         record("push", [0.0], 1, "local/x", str(tmp_path))
 
