@@ -21,6 +21,11 @@ ratios printed are measured side by side.
 
     python benchmarks/bench_env.py              # 3 rounds x 30 steps per configuration
     python benchmarks/bench_env.py --rounds 5 --steps 45 --rates 500,100
+    python benchmarks/bench_env.py --rates 500 --tasks lift,bag_hug   # also those tasks (fast IK, 500 Hz)
+
+``--tasks`` adds, at the first rate with the fast IK, each task with its scripted operator (the lift and the
+bag hug from their reach to their grip within the first 60 steps) and prints each one's step against the
+first of them, side by side.
 """
 
 from __future__ import annotations
@@ -42,28 +47,31 @@ from lerobot_tact.envs.timing import (
     physics_steps_per_tick,
     ticks_per_step,
 )
-from lerobot_tact.teleop.scripted import ReorientOperator
+from lerobot_tact.teleop.scripted import BagHugOperator, LiftOperator, ReorientOperator
+
+OPERATORS = {"reorient": ReorientOperator, "lift": LiftOperator, "bag_hug": BagHugOperator}
+"""Task -> the scripted operator that drives its episode."""
 
 STEP_S = ENV_DT  # one env step [s]
 PHYSICS_STEPS = round(ENV_DT / PHYSICS_DT)  # per env step (50)
 
 
-def _episode(backend: str, control_hz: int, seed: int):
+def _episode(backend: str, control_hz: int, seed: int, task: str = "reorient"):
     env = gym.make(
-        gym_id(TASK_GYM_IDS["reorient"]),
+        gym_id(TASK_GYM_IDS[task]),
         ik_backend=backend,
         control_hz=control_hz,
         max_episode_steps=10_000,
     )
-    env.reset(seed=seed, options={"box_position": 0.0})
-    op = ReorientOperator(env.unwrapped, np.random.default_rng(seed))
+    env.reset(seed=seed, options={"box_position": 0.0} | ({"box_width": 0.27} if task == "lift" else {}))
+    op = OPERATORS[task](env.unwrapped, np.random.default_rng(seed))
     op.reset()
     return env, op
 
 
-def run(backend: str, control_hz: int, steps: int, seed: int = 0) -> dict[str, float]:
+def run(backend: str, control_hz: int, steps: int, seed: int = 0, task: str = "reorient") -> dict[str, float]:
     """Per-step costs [ms] of one configuration: controller, physics, skin, render, rest, the plain step."""
-    env, op = _episode(backend, control_hz, seed)
+    env, op = _episode(backend, control_hz, seed, task)
     base = env.unwrapped
     ticks, per_tick = ticks_per_step(control_hz), physics_steps_per_tick(control_hz)
     m, d, ctrl = base.model, base.data, base.controller
@@ -100,7 +108,7 @@ def run(backend: str, control_hz: int, steps: int, seed: int = 0) -> dict[str, f
             t_ctrl = t_phys = t_skin = t_render = t_ik[0] = 0.0
     env.close()
 
-    env, op = _episode(backend, control_hz, seed)  # the same episode through env.step itself
+    env, op = _episode(backend, control_hz, seed, task)  # the same episode through env.step itself
     t_step = 0.0
     for k in range(steps):
         action = op.act(STEP_S * k)
@@ -127,17 +135,27 @@ def main() -> None:
     ap.add_argument("--rounds", type=int, default=3)
     ap.add_argument("--steps", type=int, default=30)
     ap.add_argument("--rates", default="500,100,50", help="control_hz values; the first is the reference")
+    ap.add_argument(
+        "--tasks", default="", help=f"more tasks at the first rate, fast IK: {', '.join(OPERATORS)}"
+    )
     args = ap.parse_args()
     if args.steps < 2:
         ap.error(f"--steps {args.steps}: at least 2 (the first step is not timed)")
     rates = [check_control_hz(int(r)) for r in args.rates.split(",")]
+    tasks = [t for t in args.tasks.split(",") if t]
+    for t in tasks:
+        if t not in OPERATORS:
+            ap.error(f"--tasks {t!r}: valid: {', '.join(OPERATORS)}")
     ref = ("fast", rates[0])
     configs = [ref, ("mink", rates[0])] + [("fast", r) for r in rates[1:]]
-    res: dict[tuple, list[dict]] = {c: [] for c in configs}
+    task_configs = [("fast", rates[0], t) for t in tasks]
+    res: dict[tuple, list[dict]] = {c: [] for c in configs + task_configs}
+    order = list(res)
     for r in range(args.rounds):
-        for c in configs[r % len(configs) :] + configs[: r % len(configs)]:
-            res[c].append(run(*c, args.steps))
+        for c in order[r % len(order) :] + order[: r % len(order)]:
+            res[c].append(run(*c[:2], args.steps, task=c[2] if len(c) > 2 else "reorient"))
     med = {c: {k: statistics.median(x[k] for x in v) for k in v[0]} for c, v in res.items()}
+    by_task = {c[2]: med.pop(c) for c in task_configs}
     print(f"median of {args.rounds} rounds x {args.steps} steps; per env step (0.1 s) [ms]:")
     cols = ("controller", "physics", "skin", "render", "rest", "step")
     print(f"{'IK':5} {'Hz':>4}" + "".join(f" {c:>10}" for c in cols) + f" {'steps/s':>8} {'x real':>7}")
@@ -176,6 +194,19 @@ def main() -> None:
             f" {f['controller'] / x['controller']:.2f}x cheaper,"
             f" env step {f['step'] / x['step']:.2f}x faster ({STEP_S * 1e3 / x['step']:.2f}x real time)"
         )
+    if by_task:
+        print(f"tasks (fast IK, {rates[0]} Hz), per env step [ms]:")
+        print(f"{'task':9}" + "".join(f" {c:>10}" for c in cols) + f" {'x real':>7}")
+        for t, x in by_task.items():
+            print(f"{t:9}" + "".join(f" {x[c]:10.2f}" for c in cols) + f" {STEP_S * 1e3 / x['step']:7.2f}")
+        first = tasks[0]
+        for t in tasks[1:]:
+            a, b = by_task[t], by_task[first]
+            print(
+                f"{t} vs {first}: env step {a['step'] / b['step']:.2f}x,"
+                f" physics {a['physics'] / b['physics']:.2f}x,"
+                f" skin {a['skin'] / b['skin']:.2f}x (same machine, rotating rounds)"
+            )
 
 
 if __name__ == "__main__":

@@ -144,6 +144,12 @@ class KaleidoBoxEnv(gym.Env):
     - ``carry`` (``KaleidoBoxCarry-v8``): lift, then keep holding while the env walks the robot 1 m back
       (``CARRY_WALK``, once the box has been held up for ``CARRY_START_HOLD``); succeeds when the walk is over
       and the box is still held; fails as lift. The controller runs in its walking mode (``walking_mode``).
+    - ``bag_hug`` (``KaleidoBagHug-v1``): hold the soft bag (``envs/soft_bag.py``: 0.34 x 0.44 x 0.56 m,
+      ~1 kg, 64 sphere lobes on radial springs) up with both arms from both sides, against the chest: its
+      lowest point >= 0.10 m above the table for 3 s. Fails when it is dropped, squeezed out (pops up out of
+      the hold), crushed (a lobe pressed flat for > 0.3 s) or the robot falls. ``box_mass``,
+      ``box_friction`` and ``sponge_stiffness`` are the bag's mass, film friction and stuffing stiffness
+      scale, ``size_scale`` scales it; ``box_width`` and ``texture`` do not apply.
 
     ## Action space
     ``Box(26,)`` float32 (``lerobot_tact.features``): l_elbow xyz, l_wrist xyz, l_wrist rot6d, r_elbow xyz,
@@ -184,6 +190,7 @@ class KaleidoBoxEnv(gym.Env):
     <options table>
 
     ## Version history
+    * ``bag_hug`` v1, 2026-12-18: the task is new (the box tasks stay v8).
     * v8 (every task): in double support the feet's load shares follow the ZMP the DCM feedback asks for
       when it lies beyond what a common CoP offset from the planned shares reaches (5 cm sideways), as
       BWC's wrench distribution over the whole support does (``FootDamping.distribute``); before, the

@@ -164,11 +164,13 @@ class BagLobes:
         geoms: (n,) the lobes' sphere geom ids.
         joints: (n,) their slide joint ids.
         qadr: (n,) the slide joints' qpos addresses (the lobe's press is ``-qpos``, >= 0).
+        is_lobe: (ngeom,) whether each geom of the model is a lobe.
     """
 
     geoms: np.ndarray
     joints: np.ndarray
     qadr: np.ndarray
+    is_lobe: np.ndarray
 
 
 def bag_lobes(model: mujoco.MjModel) -> BagLobes:
@@ -180,7 +182,9 @@ def bag_lobes(model: mujoco.MjModel) -> BagLobes:
     if not geoms:
         raise TactError(f"the model has no bag lobes ({names.BAG_LOBE}0, ...)")
     j = np.array(joints)
-    return BagLobes(np.array(geoms), j, model.jnt_qposadr[j].copy())
+    is_lobe = np.zeros(model.ngeom, dtype=bool)
+    is_lobe[geoms] = True
+    return BagLobes(np.array(geoms), j, model.jnt_qposadr[j].copy(), is_lobe)
 
 
 def bag_state(model: mujoco.MjModel, data: mujoco.MjData, lobes: BagLobes) -> dict:
@@ -205,15 +209,14 @@ def bag_state(model: mujoco.MjModel, data: mujoco.MjData, lobes: BagLobes) -> di
 
 def robot_bag_normal_force(model: mujoco.MjModel, data: mujoco.MjData, lobes: BagLobes) -> float:
     """Total normal force between robot geoms and the bag's lobes [N] (how hard the robot squeezes it)."""
-    lobes = set(lobes.geoms.tolist())
+    g = data.contact.geom[: data.ncon]
+    lobe = lobes.is_lobe[g]
+    robot = model.geom_group[g] == names.ROBOT_GEOM_GROUP
     total = 0.0
     f = np.zeros(6)
-    for i in range(data.ncon):
-        c = data.contact[i]
-        other = c.geom2 if c.geom1 in lobes else c.geom1 if c.geom2 in lobes else -1
-        if other >= 0 and model.geom_group[other] == names.ROBOT_GEOM_GROUP:
-            mujoco.mj_contactForce(model, data, i, f)
-            total += abs(f[0])
+    for i in np.flatnonzero((lobe[:, 0] & robot[:, 1]) | (lobe[:, 1] & robot[:, 0])):
+        mujoco.mj_contactForce(model, data, int(i), f)
+        total += abs(f[0])
     return total
 
 
