@@ -31,7 +31,7 @@ TABLE_NEAR_EDGE_X = 0.24
 BOX_X = {"reorient": 0.34, "lift": 0.35, "bag": 0.45}
 """x of the object's centre per task object [m]: the reorientation box's upper side faces and the lift box's
 side faces are within the arms' reach (0.55 m from a shoulder 1.43 m above the floor) of the standing robot;
-the bag's near side is 3 cm in from the table's near edge, its sides within the forearms' reach."""
+the bag's near side is 4 cm in from the table's near edge, its sides within the forearms' reach."""
 
 REORIENT_BOX_SIZE = (0.14, 0.12, 0.40)
 """Reorientation box (depth x, width y, height z) [m]: upright, tall and narrow across the robot, so a push
@@ -328,6 +328,7 @@ def _add_world(spec: mujoco.MjSpec, opts: SceneOptions) -> None:
 
 
 def _add_bag(spec: mujoco.MjSpec, opts: SceneOptions) -> None:
+    """The soft bag standing on the table; noslip on, as in the lift scenes (a squeeze carries its load)."""
     size = opts.box_size
     params = BagParams(size=size, mass=opts.mass)
     add_bag_to_spec(spec, [BOX_X["bag"], 0.0, TABLE_HEIGHT + size[2] / 2 + 0.002], params)

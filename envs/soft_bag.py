@@ -3,10 +3,10 @@
 The paper's second object (Sec. V, "Holding up a large plastic bag") is a large plastic bag the robot holds
 with both arms and the chest. We model a bag filled with soft, light contents (clothes, packing foam) as the
 soft body of MuJoCo 2.x's ``composite type="ellipsoid"``: a rigid core with a free joint, and ``n_lobes``
-sphere lobes spread over an ellipsoid around it, each on a slide joint along its outward direction with a
-spring that pushes it back out. A press moves the lobes under it inward, so the bag yields where it is
-squeezed and keeps its bulk elsewhere; tendon springs between neighbouring lobes spread a dent over its
-neighbours, as the film and the contents do.
+sphere lobes spread over a rounded box around it (``BAG_SHAPE_EXPONENT``), each on a slide joint along its
+outward direction with a spring that pushes it back out. A press moves the lobes under it inward, so the
+bag yields where it is squeezed and keeps its bulk elsewhere; tendon springs between neighbouring lobes
+spread a dent over its neighbours, as the film and the contents do.
 
 Why lobes and not MuJoCo's flex: a flex's contacts have no geom (``mjContact.geom == -1``), and the e-skin's
 touch model (``lerobot_tact.envs.skin``) spreads each contact's force over the cells by the signed distance
@@ -44,8 +44,8 @@ stood on a few lobes and rolled toward the robot (2 cm in 0.4 s); at e = 4 the 0
 against the robot (27 deg); at 8 it stands (1 deg)."""
 
 BAG_LOBES = 64
-"""Number of lobes over the ellipsoid: 4-7 cm apart, less than a forearm's 9 cm diameter, so no limb slips
-between them."""
+"""Number of lobes over the bag: their centres 4.6-11 cm apart (median 7 cm), each lobe 13 cm across, so
+neighbours overlap and no limb (the forearm is 9 cm across) slips between them."""
 
 LOBE_RADIUS = 0.065
 """Radius of each lobe sphere [m]: neighbouring lobes overlap, so the surface is closed."""

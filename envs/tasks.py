@@ -59,9 +59,10 @@ BAG_HOLD_TIME = 3.0
 """The bag hug succeeds when the bag's lowest point is this far above the table [m] for this long [s] (the
 lift's thresholds)."""
 
-BAG_SQUEEZED_OUT_HEIGHT = 0.25
-"""The bag is squeezed out when its centre rises this far above the height it was held at [m]: pressed from
-both sides and not from below, a soft bag escapes upwards (it pops out of the hug)."""
+BAG_SQUEEZED_OUT_HEIGHT = 0.0
+"""The bag is squeezed out when its centre rises this far above the shoulders [m]: pressed from both sides and
+not from below, a soft bag escapes upwards, out of the hug (held against the chest, its centre is about
+0.2 m below the shoulders)."""
 
 BAG_CRUSH_TIME = 0.3
 """The bag's contents are crushed when a lobe is pressed to the end of its travel (``soft_bag.LOBE_TRAVEL``:
@@ -324,8 +325,9 @@ class BagHugTask:
     """Hold the soft bag up with both arms and the chest for ``BAG_HOLD_TIME`` (the paper's plastic bag).
 
     Success: the bag's lowest point ``BAG_HOLD_HEIGHT`` above the table for ``BAG_HOLD_TIME``, robot standing.
-    Failure: ``dropped`` (fell off the table's height), ``squeezed_out`` (popped up out of the hold,
-    ``BAG_SQUEEZED_OUT_HEIGHT``), ``crushed`` (a lobe pressed flat for ``BAG_CRUSH_TIME``), ``fall``.
+    Failure: ``dropped`` (fell off the table's height), ``squeezed_out`` (popped up out of the hold: its
+    centre above the shoulders, ``BAG_SQUEEZED_OUT_HEIGHT``), ``crushed`` (a lobe pressed flat for
+    ``BAG_CRUSH_TIME``), ``fall``.
     """
 
     name = "bag_hug"
@@ -335,7 +337,6 @@ class BagHugTask:
         """Clear timers."""
         self._held_time = 0.0
         self._crush_time = 0.0
-        self._held_z: float | None = None
         self.max_held_time = 0.0
         self._lobes: tuple[mujoco.MjModel, BagLobes] | None = None
 
@@ -357,9 +358,8 @@ class BagHugTask:
         lifted = s["lowest"] > TABLE_HEIGHT + BAG_HOLD_HEIGHT
         self._held_time = self._held_time + dt if lifted else 0.0
         self.max_held_time = max(self.max_held_time, self._held_time)
-        if lifted and self._held_z is None:
-            self._held_z = float(s["centre"][2])
-        squeezed_out = self._held_z is not None and s["centre"][2] > self._held_z + BAG_SQUEEZED_OUT_HEIGHT
+        shoulders = max(data.body(b).xpos[2] for b in names.SHOULDER_BODIES.values())
+        squeezed_out = s["centre"][2] > shoulders + BAG_SQUEEZED_OUT_HEIGHT
         dropped = s["centre"][2] < TABLE_HEIGHT - 0.05 or (not over_table(s["centre"]) and s["lowest"] < 0.5)
         success = self._held_time >= BAG_HOLD_TIME and not crushed and not fall
         failures = {"fall": fall, "crushed": crushed, "squeezed_out": squeezed_out, "dropped": dropped}

@@ -147,10 +147,11 @@ def test_bag_hug_task_succeeds_after_the_hold_and_names_its_failures():
     assert run(0.4).success
 
     task.reset()
-    data.qpos[adr + 2] += 0.3  # popped up past the height it was first held at
     mujoco.mj_kinematics(model, data)
-    task.evaluate(model, data, 0.1)
-    data.qpos[adr + 2] += BAG_SQUEEZED_OUT_HEIGHT + 0.01
+    shoulder = data.body(names.SHOULDER_BODIES["l"]).xpos[2]
+    data.qpos[adr + 2] = shoulder + BAG_SQUEEZED_OUT_HEIGHT - 0.01  # held high, still below the shoulders
+    assert not run(0.1).failed
+    data.qpos[adr + 2] = shoulder + BAG_SQUEEZED_OUT_HEIGHT + 0.01  # popped up out of the hug
     assert run(0.1).reason == "squeezed_out"
 
     task.reset()
