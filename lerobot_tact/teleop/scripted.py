@@ -835,7 +835,8 @@ class BagHugOperator(LiftOperator):
       does not reach its target within ``SQUEEZE_TIMEOUT`` (the soft bag yields, or the leaning body has
       pushed it aside), the operator settles for the grip it has;
     - **lift and hug**: the arms raised by ``lift_height`` (the wrists ``curl`` more, turning the forearms up
-      about the elbows), regulating the squeeze by the touch and firming it where the touch fades (the bag
+      about the elbows; the elbows go over to where the arm can put them for each wrist, below the
+      shoulder-wrist line), regulating the squeeze by the touch and firming it where the touch fades (the bag
       slips), as the lift operator does; meanwhile they draw the bag back toward the body at ``PULL_SPEED``
       until the chest's skin feels it at ``chest_touch`` (``TouchSense.chest_level``) or the upper arms'
       skin feels it (it is in the arms' embrace), at most ``PULL_LIMIT``. The bag is then held between the
@@ -964,8 +965,18 @@ class BagHugOperator(LiftOperator):
                 u = _smooth(self._lift_u)
                 move = np.array([-self._pull, 0.0, pl.lift_height * u])
                 w = self._to_pelvis(self._grip[s]["wrist"]) + move + [0.0, 0.0, pl.curl * u]
+                w[1] = y
                 e = self._to_pelvis(self._grip[s]["elbow"]) + move
-                w[1], e[1] = y, y
+                e[1] = y
+                # Drawn in toward the body, the elbow the grip had moves inside the upper arm's reach (closer
+                # to the shoulder than the upper arm is long), and the IK would lean the torso back to reach
+                # it, taking the chest away from the bag: the elbow goes over, with the lift, to where the
+                # arm can put it for that wrist, below the shoulder-wrist line (a person's elbows drop as
+                # they draw a load in).
+                reach = elbow_position(
+                    np.asarray(arm.shoulder), w, arm.upper_arm_length, arm.forearm_length, s, hint=ELBOW_DOWN
+                )
+                e = e + u * (reach - e)
             x_ax = fore + np.array([0.0, ysign * pl.hand_flare, 0.0])  # flared out, away from the bag
             x_ax /= np.linalg.norm(x_ax)
             z_ax = np.array([0.0, ysign, 0.0])
