@@ -673,6 +673,10 @@ class LiftOperator(ScriptedOperator):
             hand_roll=float(np.deg2rad(rng.uniform(85.0, 95.0))),
         )
         self.box = perceive_box(self.env, rng)
+        self._start_episode()
+
+    def _start_episode(self) -> None:
+        """The grip's state at the start of an episode (after the plan and the judgement are drawn)."""
         self.events = []
         self.phase = "reach"
         self._press = dict.fromkeys(SIDE_NAMES, -self.plan.open_gap)  # skin inside the judged face [m]
@@ -747,6 +751,15 @@ class LiftOperator(ScriptedOperator):
                 self._lift_u = 0.0
                 self._lost = 0
 
+    def _grip_approach(self, t, rest_t, elbow_grasp, wrist_grasp, y) -> tuple[np.ndarray, np.ndarray]:
+        """Elbow and wrist targets before the lift: rest to the grip pose (reach), then at it, ``y`` in."""
+        if self.phase == "reach":
+            u = _smooth(t / self.plan.t_reach)
+            w = rest_t.wrist + u * (wrist_grasp + [0, y, 0] - rest_t.wrist)
+            e = rest_t.elbow + u * (elbow_grasp + [0, y, 0] - rest_t.elbow)
+            return e, w
+        return elbow_grasp + [0, y, 0], wrist_grasp + [0, y, 0]
+
     def _site_world(self, name: str) -> np.ndarray:
         return self.env.data.site(name).xpos.copy()
 
@@ -769,13 +782,8 @@ class LiftOperator(ScriptedOperator):
             elbow_grasp = wrist_grasp - arm.forearm_length * fore
             y = centre[1] + ysign * (half[1] + self.SKIN_RADIUS - self._press[s])
             rest_t = rest.side(side)
-            if self.phase == "reach":  # forward beside the box, leaning over the table
-                u = _smooth(t / pl.t_reach)
-                w = rest_t.wrist + u * (wrist_grasp + [0, y, 0] - rest_t.wrist)
-                e = rest_t.elbow + u * (elbow_grasp + [0, y, 0] - rest_t.elbow)
-            elif self.phase in ("close", "squeeze"):
-                w = wrist_grasp + [0, y, 0]
-                e = elbow_grasp + [0, y, 0]
+            if self.phase in ("reach", "close", "squeeze"):  # forward beside the box, leaning over the table
+                e, w = self._grip_approach(t, rest_t, elbow_grasp, wrist_grasp, y)
             else:
                 # Lift the arms as they are when the grip is made (the leaning robot may not quite reach the
                 # planned pose): keep the forearms' slope, so the pinched box is not rotated with them, and
@@ -884,21 +892,10 @@ class BagHugOperator(LiftOperator):
             curl=float(rng.uniform(0.0, 0.03)),
         )
         self.box = perceive_box(self.env, rng)
-        self.events = []
-        self.phase = "reach"
-        self._press = dict.fromkeys(SIDE_NAMES, -self.plan.open_gap)
-        self._target = dict.fromkeys(SIDE_NAMES, self.plan.grip_touch)
-        self._in_contact = dict.fromkeys(SIDE_NAMES, False)
-        self._t_phase = 0.0
-        self._settled = 0.0
-        self._lost = 0
-        self._regrips = 0
-        self._lift_u = 0.0
+        self._start_episode()
         self._pull = 0.0
         self._hugged = False
         self._settling_for_less = False
-        self._t_last = 0.0
-        self._grip = {}
 
     def _update(self, t: float) -> None:
         """Advance the phase from this step's touch (one call per env step)."""
@@ -952,13 +949,8 @@ class BagHugOperator(LiftOperator):
             wrist_grasp = elbow_grasp + arm.forearm_length * fore
             y = centre[1] + ysign * (half[1] + self.SKIN_RADIUS - self._press[s])
             rest_t = rest.side(side)
-            if self.phase == "reach":
-                u = _smooth(t / pl.t_reach)
-                w = rest_t.wrist + u * (wrist_grasp + [0, y, 0] - rest_t.wrist)
-                e = rest_t.elbow + u * (elbow_grasp + [0, y, 0] - rest_t.elbow)
-            elif self.phase in ("close", "squeeze"):
-                w = wrist_grasp + [0, y, 0]
-                e = elbow_grasp + [0, y, 0]
+            if self.phase in ("reach", "close", "squeeze"):
+                e, w = self._grip_approach(t, rest_t, elbow_grasp, wrist_grasp, y)
             else:
                 # Up by lift_height and in by the pull, the wrists raised ``curl`` more than the elbows: the
                 # forearms turn up about the elbows and cradle the bag toward the chest.
