@@ -37,7 +37,7 @@ from lerobot_tact.envs.scene import (
 )
 from lerobot_tact.envs.skin import Skin
 from lerobot_tact.envs.skin_layout import default_skin_layout
-from lerobot_tact.envs.tasks import BagHugTask, LiftTask, ReorientTask, TaskStatus, bag_lobes
+from lerobot_tact.envs.tasks import TASKS, TaskStatus, bag_lobes
 from lerobot_tact.envs.timing import (
     DEFAULT_CONTROL_HZ,
     ENV_DT,
@@ -266,8 +266,7 @@ class KaleidoBoxEnv(gym.Env):
         self.image_size = o.image_size
         self.render_size = o.render_size
         self._defaults = o.reset_defaults()
-        tasks = {"reorient": ReorientTask, "lift": LiftTask, "carry": LiftTask, "bag_hug": BagHugTask}
-        self.task = tasks[task]()
+        self.task = TASKS["lift" if task == "carry" else task]()  # the carry is judged as the lift
         self.task_description = self.task.description + (
             " Keep holding it while walking." if task == "carry" else ""
         )

@@ -143,18 +143,30 @@ def over_table(p: np.ndarray) -> bool:
     return bool(TABLE_NEAR_EDGE_X <= p[0] <= TABLE_NEAR_EDGE_X + depth and abs(p[1]) <= width / 2)
 
 
-def robot_box_normal_force(model: mujoco.MjModel, data: mujoco.MjData) -> float:
-    """Total normal force between robot geoms and the box [N] (the squeeze on a fragile box)."""
-    box = model.geom(names.BOX_GEOM).id
+def robot_normal_force(model: mujoco.MjModel, data: mujoco.MjData, is_object: np.ndarray) -> float:
+    """Total normal force between robot geoms and the object's geoms [N] (how hard the robot squeezes it).
+
+    Args:
+        model: compiled model.
+        data: its data after ``mj_forward`` / ``mj_step`` (the contacts and their forces).
+        is_object: (ngeom,) bool, which geoms are the object's.
+    """
+    g = data.contact.geom[: data.ncon]
+    obj = is_object[g]
+    robot = model.geom_group[g] == names.ROBOT_GEOM_GROUP
     total = 0.0
     f = np.zeros(6)
-    for i in range(data.ncon):
-        c = data.contact[i]
-        other = c.geom2 if c.geom1 == box else c.geom1 if c.geom2 == box else -1
-        if other >= 0 and model.geom_group[other] == names.ROBOT_GEOM_GROUP:
-            mujoco.mj_contactForce(model, data, i, f)
-            total += abs(f[0])
+    for i in np.flatnonzero((obj[:, 0] & robot[:, 1]) | (obj[:, 1] & robot[:, 0])):
+        mujoco.mj_contactForce(model, data, int(i), f)
+        total += abs(f[0])
     return total
+
+
+def robot_box_normal_force(model: mujoco.MjModel, data: mujoco.MjData) -> float:
+    """Total normal force between robot geoms and the box [N] (the squeeze on a fragile box)."""
+    is_box = np.zeros(model.ngeom, dtype=bool)
+    is_box[model.geom(names.BOX_GEOM).id] = True
+    return robot_normal_force(model, data, is_box)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -206,19 +218,6 @@ def bag_state(model: mujoco.MjModel, data: mujoco.MjData, lobes: BagLobes) -> di
         "at_travel_end": bool(np.any(press >= travel - 1e-3)),
         "lin_speed": float(np.linalg.norm(vel[3:])),
     }
-
-
-def robot_bag_normal_force(model: mujoco.MjModel, data: mujoco.MjData, lobes: BagLobes) -> float:
-    """Total normal force between robot geoms and the bag's lobes [N] (how hard the robot squeezes it)."""
-    g = data.contact.geom[: data.ncon]
-    lobe = lobes.is_lobe[g]
-    robot = model.geom_group[g] == names.ROBOT_GEOM_GROUP
-    total = 0.0
-    f = np.zeros(6)
-    for i in np.flatnonzero((lobe[:, 0] & robot[:, 1]) | (lobe[:, 1] & robot[:, 0])):
-        mujoco.mj_contactForce(model, data, int(i), f)
-        total += abs(f[0])
-    return total
 
 
 class ReorientTask:
@@ -352,7 +351,7 @@ class BagHugTask:
         lobes = self._lobes[1]
         s = bag_state(model, data, lobes)
         fall = robot_fallen(model, data)
-        squeeze = robot_bag_normal_force(model, data, lobes)
+        squeeze = robot_normal_force(model, data, lobes.is_lobe)
         self._crush_time = self._crush_time + dt if s["at_travel_end"] else 0.0
         crushed = self._crush_time > BAG_CRUSH_TIME
         lifted = s["lowest"] > TABLE_HEIGHT + BAG_HOLD_HEIGHT
