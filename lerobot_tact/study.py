@@ -61,6 +61,7 @@ from lerobot_tact.training import (
 STUDY_TASKS: dict[str, tuple[str, str]] = {
     "reorient": (TASK_GYM_IDS["reorient"], "local/kaleido_box_reorient"),
     "lift": (TASK_GYM_IDS["lift"], "local/kaleido_box_lift"),
+    "bag_hug": (TASK_GYM_IDS["bag_hug"], "local/kaleido_bag_hug"),
 }
 """Study task -> (env task, dataset repo id)."""
 
@@ -124,11 +125,13 @@ CONDITIONS: dict[str, Condition] = {
         f"lift_{name}": Condition("lift size", f"{name} ({width} m)", {"box_width": width}, task="lift")
         for name, width in (*LIFT_BOX_WIDTHS.items(), ("unseen", LIFT_UNSEEN_WIDTH))
     },
+    "bag_baseline": Condition("bag", "baseline", task="bag_hug"),
 }
 """The paper's conditions: reorientation (Fig. sim-result C-F) and lift box widths (Table I).
 
 ``baseline`` is data 100 %, size 0 %, sponge, admittance on. The lift conditions are the paper's small /
-medium / large boxes (seen in training) and an unseen width between medium and small.
+medium / large boxes (seen in training) and an unseen width between medium and small. ``bag_baseline`` is the
+bag hug with the bag's mass, film friction and stuffing stiffness drawn per trial (the env's draw).
 """
 
 
@@ -316,6 +319,20 @@ _LIFT_QUICK = Preset(
     train_seeds=THREE_SEEDS,
 )
 
+_BAG_QUICK = Preset(
+    name="bag_quick",
+    task="bag_hug",
+    policies=("tact", "tact_wo_vision", "tact_wo_tactile", "replay"),
+    conditions=("bag_baseline",),
+    positions=BAG_EVAL_POSITIONS,
+    seeds=(500, 501),
+    train_positions=BAG_TRAIN_POSITIONS,
+    episodes_per_position=3,
+    train_position_jitter=0.03,
+    max_episode_steps=300,
+    train_seeds=THREE_SEEDS,
+)
+
 PRESETS: dict[str, Preset] = {
     # Fig. sim-result A, B, D, E, F on a CPU: the seven policies, three training seeds; the baseline, the
     # box sizes -8..+8 % (evaluation only: the policies trained on the original box), both checker textures,
@@ -371,6 +388,12 @@ PRESETS: dict[str, Preset] = {
         train_seeds=(DEFAULT_TRAIN_SEED,),
         device="auto",
     ),
+    # The paper's plastic bag held with both arms and the chest (Sec. V), in simulation: 9 demonstrations
+    # (the paper took 8 per motion; 3 at each of three positions, each placed up to 3 cm off by hand), TACT,
+    # w/o vision, w/o tactile and Replay, three training seeds of the same 2000 steps, 10 trials a
+    # checkpoint (5 positions x 2 seeds, none a demonstration's: each seed draws the bag's mass, film friction
+    # and stuffing, which the camera cannot see).
+    "bag_quick": _BAG_QUICK,
 }
 
 

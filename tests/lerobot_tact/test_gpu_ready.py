@@ -30,7 +30,7 @@ def test_cpu_presets_leave_the_device_to_lerobot_and_a_bad_device_is_refused(tmp
     import torch
 
     monkeypatch.setattr(torch.cuda, "is_available", lambda: True)
-    for name in ("quick", "quick_data", "lift_quick"):
+    for name in ("quick", "quick_data", "lift_quick", "bag_quick"):
         assert PRESETS[name].device is None and _device_args(PRESETS[name], tmp_path) == []
     assert (
         _device_args(dataclasses.replace(PRESETS["quick"], device="cpu"), tmp_path)[0]

@@ -15,6 +15,7 @@ from lerobot_tact.errors import TactError
 from lerobot_tact.study import (
     CONDITIONS,
     PRESETS,
+    STUDY_TASKS,
     Preset,
     Study,
     TrialJob,
@@ -463,7 +464,7 @@ def test_a_trial_job_names_its_checkpoint_env_and_options_and_the_runs_to_train_
 def test_presets_train_three_seeds_and_cover_the_papers_six_conditions():
     from lerobot_tact.study_plots import GROUPS
 
-    for name in ("quick", "lift_quick"):
+    for name in ("quick", "lift_quick", "bag_quick"):
         assert PRESETS[name].train_seeds == (1000, 1001, 1002)
     assert PRESETS["paper"].train_seeds == PRESETS["lift_paper"].train_seeds == (1000,)
     quick, data = PRESETS["quick"], PRESETS["quick_data"]
@@ -489,3 +490,16 @@ def test_preset_from_an_older_preset_json_and_seed_errors():
     for bad in ((), (1000, 1000), (-1,), (1.5,)):
         with pytest.raises(TactError, match=r"train_seeds .* must be one or more distinct integers"):
             dataclasses.replace(TINY, train_seeds=bad)
+
+
+def test_bag_preset_has_the_papers_few_demonstrations_and_trials_on_other_seeds_than_theirs():
+    bag = PRESETS["bag_quick"]
+    assert bag.task == "bag_hug" and STUDY_TASKS["bag_hug"][0] == "KaleidoBagHug-v1"
+    assert set(bag.policies) == {"tact", "tact_wo_vision", "tact_wo_tactile", "replay"}
+    assert 8 <= len(bag.train_positions) * bag.episodes_per_position <= 10  # the paper's 8 per motion
+    assert set(bag.train_positions) <= set(bag.positions)
+    demo_seeds = {1000 * i + k for i in range(len(bag.train_positions)) for k in range(10)}  # with retries
+    assert not set(bag.seeds) & demo_seeds  # each seed draws the bag's hidden physics
+    assert [CONDITIONS[c].task for c in bag.conditions] == ["bag_hug"]
+    with pytest.raises(TactError, match="not bag_hug conditions; valid: bag_baseline"):
+        dataclasses.replace(bag, conditions=("baseline",))
