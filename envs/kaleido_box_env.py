@@ -457,6 +457,40 @@ class KaleidoBoxEnv(gym.Env):
         r.update_scene(self.data, names.HEAD_CAMERA, scene_option=self._head_option)
         return r.render().copy()
 
+    def head_view(self) -> dict[str, int]:
+        """What the head camera's frame shows: pixels of the task object and of the arms, and the frame's.
+
+        The observation's view (``render_head``'s camera, size and options) rendered as a segmentation.
+        ``object``: the box, or the bag's lobes; ``arms``: every geom from the shoulders out (upper arms,
+        forearms, wrists, hands); ``frame``: all pixels. What the policy can see of the object and of the
+        arms that hold it (the paper's bag is "out of view or occluded"). Costs one more head render.
+        """
+        if self.model is None:
+            raise TactError("call reset() before head_view()")
+        m = self.model
+        obj = bag_lobes(m).geoms if self._box_kind == "bag" else [m.geom(names.BOX_GEOM).id]
+        shoulders = {m.body(b).id for b in names.SHOULDER_BODIES.values()}
+
+        def on_arm(body: int) -> bool:
+            while body > 0 and body not in shoulders:
+                body = m.body_parentid[body]
+            return body > 0
+
+        arms = [g for g in range(m.ngeom) if on_arm(int(m.geom_bodyid[g]))]
+        r = self._renderer(self.image_size)
+        r.update_scene(self.data, names.HEAD_CAMERA, scene_option=self._head_option)
+        r.enable_segmentation_rendering()
+        try:
+            seg = r.render()
+        finally:
+            r.disable_segmentation_rendering()
+        ids = np.where(seg[..., 1] == mujoco.mjtObj.mjOBJ_GEOM, seg[..., 0], -1)
+        return {
+            "object": int(np.count_nonzero(np.isin(ids, obj))),
+            "arms": int(np.count_nonzero(np.isin(ids, arms))),
+            "frame": int(ids.size),
+        }
+
     def close(self):
         """Free the renderers (OpenGL contexts)."""
         for r in self._renderers.values():

@@ -6,9 +6,12 @@
     python examples/operator_sweep.py --task carry --seeds 0
     python examples/operator_sweep.py --task carry --seeds 0 --control-hz 100   # controller at 100 Hz
     python examples/operator_sweep.py --task bag_hug --seeds 0,1,2,3   # the soft bag: p = -0.1..0.1 step 0.05
+    python examples/operator_sweep.py --task bag_hug --seeds 0 --view  # and how much of it the camera sees
 
 Prints one line per position (and width) and the totals at the study's training positions and over all; with
-``--out`` also writes every episode's outcome as JSON.
+``--out`` also writes every episode's outcome as JSON. ``--view`` adds what the head camera sees
+(``KaleidoBoxEnv.head_view``): the share of the frame the object fills at the start (the env reset again
+with the episode's seed and options) and at the end, and the share the arms fill at the end.
 """
 
 from __future__ import annotations
@@ -55,6 +58,7 @@ def main() -> None:
     ap.add_argument("--seeds", default="0,1", help="operator seeds per position")
     ap.add_argument("--out", default=None, help="JSON file for the per-episode outcomes")
     ap.add_argument("--control-hz", type=int, default=DEFAULT_CONTROL_HZ, help="controller rate [Hz]")
+    ap.add_argument("--view", action="store_true", help="also what the head camera sees of object and arms")
     args = ap.parse_args()
     gym_id, operator_cls, positions, train_positions, widths, steps = TASKS[args.task]
     widths = widths or tuple(sorted(LIFT_BOX_WIDTHS.values()))
@@ -80,12 +84,24 @@ def main() -> None:
                         "events": op.events,
                     }
                 )
+                if args.view:
+                    end = env.unwrapped.head_view()
+                    env.reset(seed=10_000 + s, options=options)
+                    rows[-1]["head_view"] = {"start": env.unwrapped.head_view(), "end": end}
             mine = [r for r in rows if r["p"] == p and r["width"] == w]
             reasons = sorted({r["failure_reason"] or "timeout" for r in mine if not r["success"]})
             label = f"p = {p:+.2f} m" + (f", width {w:.2f} m" if w else "")
+            view = ""
+            if args.view:
+                view = "  object / arms in the frame, start -> end: " + ", ".join(
+                    f"{_share(r, 'start', 'object'):.0%} / {_share(r, 'start', 'arms'):.0%} -> "
+                    f"{_share(r, 'end', 'object'):.0%} / {_share(r, 'end', 'arms'):.0%}"
+                    for r in mine
+                )
             print(
                 f"{label}: {sum(r['success'] for r in mine)}/{len(mine)}"
-                + (f"  ({', '.join(reasons)})" if reasons else ""),
+                + (f"  ({', '.join(reasons)})" if reasons else "")
+                + view,
                 flush=True,
             )
     train = [r["success"] for r in rows if any(np.isclose(r["p"], q) for q in train_positions)]
@@ -95,9 +111,21 @@ def main() -> None:
         f" all {len(positions)} positions: {sum(r['success'] for r in rows)}/{len(rows)};"
         f" episodes with a recovery (missed search, re-grip): {recovered}"
     )
+    if args.view:
+        parts = []
+        for when in ("start", "end"):
+            for what in ("object", "arms"):
+                v = np.array([_share(r, when, what) for r in rows])
+                parts.append(f"{what} at the {when} {np.median(v):.0%} ({v.min():.0%}-{v.max():.0%})")
+        print("share of the head frame, median (range): " + "; ".join(parts))
     if args.out:
         with open(args.out, "w") as f:
             json.dump(rows, f, indent=1)
+
+
+def _share(row: dict, when: str, what: str) -> float:
+    view = row["head_view"][when]
+    return view[what] / view["frame"]
 
 
 if __name__ == "__main__":

@@ -117,18 +117,26 @@ def dataset_skin_stats(repo_id: str, root: str | None = None, threshold: float |
     return {"frames": int(len(touch)), "episodes": episodes, "patches": stats}
 
 
-def link_box_forces(model, data, box_geom: int, link_ids: dict[str, int]) -> dict[str, float]:
-    """Sum of the box's contact normal forces on each link [N] (anywhere on the link's geoms)."""
+def _object_set(box_geom) -> set[int]:
+    return {int(g) for g in np.atleast_1d(box_geom)}
+
+
+def link_box_forces(model, data, box_geom, link_ids: dict[str, int]) -> dict[str, float]:
+    """Sum of the object's contact normal forces on each link [N] (anywhere on the link's geoms).
+
+    ``box_geom``: the object's geom id, or its geom ids (the bag's lobes).
+    """
     import mujoco
 
+    objects = _object_set(box_geom)
     out = dict.fromkeys(link_ids, 0.0)
     body_to_link = {b: name for name, b in link_ids.items()}
     f6 = np.zeros(6)
     for i in range(data.ncon):
-        g1, g2 = data.contact.geom[i]
-        if box_geom not in (g1, g2):
+        g1, g2 = (int(g) for g in data.contact.geom[i])
+        if g1 not in objects and g2 not in objects:
             continue
-        other = g2 if g1 == box_geom else g1
+        other = g2 if g1 in objects else g1
         link = body_to_link.get(int(model.geom_bodyid[other]))
         if link is None:
             continue
@@ -137,18 +145,22 @@ def link_box_forces(model, data, box_geom: int, link_ids: dict[str, int]) -> dic
     return out
 
 
-def link_box_contacts(model, data, box_geom: int, link_id: int) -> list[tuple[float, np.ndarray]]:
-    """The box's contacts on one link: (normal force [N], contact point in the link's body frame [m])."""
+def link_box_contacts(model, data, box_geom, link_id: int) -> list[tuple[float, np.ndarray]]:
+    """The object's contacts on one link: (normal force [N], contact point in the link's body frame [m]).
+
+    ``box_geom``: as in :func:`link_box_forces`.
+    """
     import mujoco
 
+    objects = _object_set(box_geom)
     out = []
     f6 = np.zeros(6)
     rot, origin = data.xmat[link_id].reshape(3, 3), data.xpos[link_id]
     for i in range(data.ncon):
-        g1, g2 = data.contact.geom[i]
-        if box_geom not in (g1, g2):
+        g1, g2 = (int(g) for g in data.contact.geom[i])
+        if g1 not in objects and g2 not in objects:
             continue
-        other = g2 if g1 == box_geom else g1
+        other = g2 if g1 in objects else g1
         if int(model.geom_bodyid[other]) != link_id:
             continue
         mujoco.mj_contactForce(model, data, i, f6)
@@ -182,7 +194,8 @@ def rollout_skin_stats(
     """Skin coverage of the box contacts in rollouts of the scripted operators.
 
     Args:
-        task: ``reorient`` (``ReorientOperator``) or ``lift`` (``LiftOperator``).
+        task: ``reorient`` (``ReorientOperator``), ``lift`` (``LiftOperator``) or ``bag_hug``
+            (``BagHugOperator``: the object is the bag's lobes).
         positions: box positions p [m].
         seeds: operator seeds per position (episode seed ``10_000 + seed``, as in ``operator_sweep.py``).
         box_widths: lift box widths [m] (None: the env's default).
@@ -210,9 +223,10 @@ def rollout_skin_stats(
     import lerobot_tact  # noqa: F401  (gym ids)
     from lerobot_tact.envs.registration import TASK_GYM_IDS
     from lerobot_tact.envs.skin import TOUCH_CONTACT_THRESHOLD
-    from lerobot_tact.teleop.scripted import LiftOperator, ReorientOperator
+    from lerobot_tact.envs.tasks import bag_lobes
+    from lerobot_tact.teleop.scripted import BagHugOperator, LiftOperator, ReorientOperator
 
-    operators = {"reorient": ReorientOperator, "lift": LiftOperator}
+    operators = {"reorient": ReorientOperator, "lift": LiftOperator, "bag_hug": BagHugOperator}
     if task not in operators:
         raise TactError(f"unknown task {task!r}; valid: {', '.join(operators)}")
     for name, values in (("positions", positions), ("seeds", seeds), ("box_widths", box_widths)):
@@ -241,10 +255,10 @@ def rollout_skin_stats(
                 takes_obs = len(inspect.signature(op.act).parameters) >= 2
                 model = base.model
                 layout = base.layout
-                box_geom = model.geom("box").id
+                box_geom = bag_lobes(model).geoms if task == "bag_hug" else model.geom("box").id
                 link_ids = {name: model.body(name).id for name in SKIN_LINKS}
                 link_cells = {n: np.flatnonzero(np.asarray(layout.bodies) == n) for n in SKIN_LINKS}
-                z0 = float(base.data.body("box").xpos[2])
+                z0 = float(base.data.body("box").xpos[2]) if task == "lift" else 0.0
                 for k in range(max_steps):
                     action = op.act(k * 0.1, obs) if takes_obs else op.act(k * 0.1)
                     obs, _, term, trunc, info = env.step(action)

@@ -30,7 +30,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     src = p.add_mutually_exclusive_group(required=True)
     src.add_argument("--repo-id", help="dataset repo id, e.g. local/kaleido_box_lift")
     src.add_argument(
-        "--rollout", choices=["reorient", "lift"], help="run the task's scripted operator instead"
+        "--rollout", choices=["reorient", "lift", "bag_hug"], help="run the task's scripted operator instead"
     )
     p.add_argument("--root", default=None, help="dataset folder (default: $HF_LEROBOT_HOME/<repo-id>)")
     p.add_argument("--threshold", type=float, default=None, help="active-cell touch level (default 0.05 kPa)")
@@ -51,6 +51,12 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
         type=_numbers(float, "box widths [m]"),
         default=(None,),
         help="rollout (lift): box widths [m], comma-separated (default: the env's)",
+    )
+    p.add_argument(
+        "--max-steps",
+        type=int,
+        default=150,
+        help="rollout: episode cap [env steps of 0.1 s] (the bag hug's episodes run to about 200)",
     )
     p.add_argument(
         "--log-missed",
@@ -78,6 +84,7 @@ def run(args) -> int:
         args.positions,
         args.seeds,
         args.box_widths,
+        max_steps=args.max_steps,
         threshold=args.threshold,
         log_missed=args.log_missed,
     )

@@ -31,10 +31,19 @@ from lerobot_tact.envs.names import SIDE_NAMES
 from lerobot_tact.envs.skin import TOUCH_CONTACT_THRESHOLD
 from lerobot_tact.envs.tasks import bag_lobes
 from lerobot_tact.errors import TactError
-from lerobot_tact.features import ENV_TACTILE_KEY
+from lerobot_tact.features import (
+    ACT_L_ELBOW,
+    ACT_L_WRIST,
+    ACT_R_ELBOW,
+    ACT_R_WRIST,
+    ENV_TACTILE_KEY,
+)
 
 TRACKER_NOISE = 0.002
 """Standard deviation of the tracker position noise [m] (VIVE trackers: about 2 mm)."""
+
+POSITION_DIMS = np.r_[ACT_L_ELBOW, ACT_L_WRIST, ACT_R_ELBOW, ACT_R_WRIST]
+"""The action's elbow and wrist positions (both arms): where the tracker noise goes."""
 
 REORIENT_PUSH_TOUCH = 1.8
 """Touch level [kPa, summed over the pushing arm's forearm and wrist cells] the reorientation operator pushes
@@ -274,8 +283,7 @@ class ScriptedOperator:
         targets = self.robot_targets(t)
         action = self.env.controller.retargeter.inverse_map(targets)
         noise = np.zeros_like(action)
-        pos = np.r_[0:6, 12:18]
-        noise[pos] = self.rng.normal(0.0, TRACKER_NOISE, size=pos.size)
+        noise[POSITION_DIMS] = self.rng.normal(0.0, TRACKER_NOISE, size=POSITION_DIMS.size)
         return (action + noise).astype(np.float32)
 
     def _event(self, t: float, what: str) -> None:

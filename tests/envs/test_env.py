@@ -78,6 +78,11 @@ def test_render_head_gives_the_observations_camera_frame(env):
     np.testing.assert_array_equal(frame, obs["pixels"]["head"])
     with pytest.raises(TactError, match=r"call reset\(\) before render_head\(\)"):
         KaleidoBoxEnv().render_head()
+    # The box in that frame: its pixels are those the segmentation gives it, a part of the frame.
+    view = env.unwrapped.head_view()
+    assert view["frame"] == 96 * 128 and 0.01 * 96 * 128 < view["object"] < 0.5 * 96 * 128
+    with pytest.raises(TactError, match=r"call reset\(\) before head_view\(\)"):
+        KaleidoBoxEnv().head_view()
 
 
 def test_render_draws_the_skin_cells_only_when_asked(env):

@@ -41,10 +41,17 @@ def test_link_box_forces_sum_the_normal_forces_on_each_link():
     data = press(model, [-20.0, 0, 0])
     forces = link_box_forces(model, data, model.geom("probe").id, {"torso": model.body("torso").id})
     assert forces["torso"] == pytest.approx(20.0, rel=0.05)
+    # An object of several geoms (the bag's lobes): the probe among them counts, the others alone do not.
+    other = model.geom("head").id
+    both = link_box_forces(model, data, [other, model.geom("probe").id], {"torso": model.body("torso").id})
+    assert both["torso"] == pytest.approx(forces["torso"])
+    assert link_box_forces(model, data, [other], {"torso": model.body("torso").id})["torso"] == 0.0
 
 
 def test_cli_has_the_command():
     args = build_parser().parse_args(["skin-stats", "--repo-id", "local/x", "--root", "/tmp/none"])
     assert args.repo_id == "local/x" and args.rollout is None
     args = build_parser().parse_args(["skin-stats", "--rollout", "lift", "--positions", "0,0.04"])
-    assert args.rollout == "lift"
+    assert args.rollout == "lift" and args.max_steps == 150
+    args = build_parser().parse_args(["skin-stats", "--rollout", "bag_hug", "--max-steps", "300"])
+    assert args.rollout == "bag_hug" and args.max_steps == 300

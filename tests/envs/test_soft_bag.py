@@ -163,3 +163,32 @@ def test_bag_hug_task_succeeds_after_the_hold_and_names_its_failures():
     data.qpos[lobes.qadr[5]] = -LOBE_TRAVEL  # a lobe pressed flat
     assert not run(BAG_CRUSH_TIME - 0.05).failed
     assert run(0.2).reason == "crushed"
+
+
+def test_head_view_counts_what_the_head_camera_sees_of_the_bag_and_the_arms(bag_env):
+    e = bag_env
+    e.reset(seed=4, options={"box_position": 0.0})
+    m, d = e.model, e.data
+    mujoco.mj_forward(m, d)  # the bodies where qpos puts them (a step leaves them one integration behind)
+    h, w = e.image_size
+    view = e.head_view()
+    standing = view["object"]
+    assert view["frame"] == h * w
+    assert 0.02 * h * w < standing < h * w  # in view, not the whole frame
+    assert view["arms"] == 0  # at rest the arms hang beside the body, out of the camera's view
+    assert e.head_view() == view  # a render, not a change of state
+    # Behind the robot, out of the camera's view: nothing.
+    adr = m.jnt_qposadr[m.joint(names.BAG_JOINT).id]
+    x = d.qpos[adr]
+    d.qpos[adr] = x - 2.0
+    mujoco.mj_forward(m, d)
+    assert e.head_view()["object"] == 0
+    d.qpos[adr] = x
+    mujoco.mj_forward(m, d)
+    assert e.head_view() == view
+    # The left forearm turned in, in front of the bag: the arms' pixels, taken from the bag's.
+    for joint, angle in (("l_shoulder_pitch", -0.6), ("l_shoulder_yaw", -0.8), ("l_elbow", -1.2)):
+        d.qpos[m.jnt_qposadr[m.joint(joint).id]] = angle
+    mujoco.mj_forward(m, d)
+    raised = e.head_view()
+    assert raised["arms"] > 0.01 * h * w and raised["object"] < standing
