@@ -117,8 +117,13 @@ def dataset_skin_stats(repo_id: str, root: str | None = None, threshold: float |
     return {"frames": int(len(touch)), "episodes": episodes, "patches": stats}
 
 
-def _object_set(box_geom) -> set[int]:
-    return {int(g) for g in np.atleast_1d(box_geom)}
+def _object_contacts(data, box_geom):
+    """Each contact of the object's geoms (an id, or ids) with another geom: (contact index, that geom)."""
+    objects = {int(g) for g in np.atleast_1d(box_geom)}
+    for i in range(data.ncon):
+        g1, g2 = (int(g) for g in data.contact.geom[i])
+        if g1 in objects or g2 in objects:
+            yield i, g2 if g1 in objects else g1
 
 
 def link_box_forces(model, data, box_geom, link_ids: dict[str, int]) -> dict[str, float]:
@@ -128,15 +133,10 @@ def link_box_forces(model, data, box_geom, link_ids: dict[str, int]) -> dict[str
     """
     import mujoco
 
-    objects = _object_set(box_geom)
     out = dict.fromkeys(link_ids, 0.0)
     body_to_link = {b: name for name, b in link_ids.items()}
     f6 = np.zeros(6)
-    for i in range(data.ncon):
-        g1, g2 = (int(g) for g in data.contact.geom[i])
-        if g1 not in objects and g2 not in objects:
-            continue
-        other = g2 if g1 in objects else g1
+    for i, other in _object_contacts(data, box_geom):
         link = body_to_link.get(int(model.geom_bodyid[other]))
         if link is None:
             continue
@@ -152,15 +152,10 @@ def link_box_contacts(model, data, box_geom, link_id: int) -> list[tuple[float, 
     """
     import mujoco
 
-    objects = _object_set(box_geom)
     out = []
     f6 = np.zeros(6)
     rot, origin = data.xmat[link_id].reshape(3, 3), data.xpos[link_id]
-    for i in range(data.ncon):
-        g1, g2 = (int(g) for g in data.contact.geom[i])
-        if g1 not in objects and g2 not in objects:
-            continue
-        other = g2 if g1 in objects else g1
+    for i, other in _object_contacts(data, box_geom):
         if int(model.geom_bodyid[other]) != link_id:
             continue
         mujoco.mj_contactForce(model, data, i, f6)

@@ -325,7 +325,7 @@ _BAG_QUICK = Preset(
     policies=("tact", "tact_wo_vision", "tact_wo_tactile", "replay"),
     conditions=("bag_baseline",),
     positions=BAG_EVAL_POSITIONS,
-    seeds=(500, 501),
+    seeds=(500, 501, 502, 503),
     train_positions=BAG_TRAIN_POSITIONS,
     episodes_per_position=3,
     train_position_jitter=0.03,
@@ -390,9 +390,11 @@ PRESETS: dict[str, Preset] = {
     ),
     # The paper's plastic bag held with both arms and the chest (Sec. V), in simulation: 9 demonstrations
     # (the paper took 8 per motion; 3 at each of three positions, each placed up to 3 cm off by hand), TACT,
-    # w/o vision, w/o tactile and Replay, three training seeds of the same 2000 steps, 10 trials a
-    # checkpoint (5 positions x 2 seeds, none a demonstration's: each seed draws the bag's mass, film friction
-    # and stuffing, which the camera cannot see).
+    # w/o vision, w/o tactile and Replay, three training seeds of the same 2000 steps, 20 trials a
+    # checkpoint (5 positions x 4 seeds, none a demonstration's: each seed draws the bag's mass, film friction
+    # and stuffing, which the camera cannot see). Cost on 2 CPU cores (docs/results/bag_quick_v1): record
+    # about 2 min; train about 30 min per seed (TACT and w/o tactile about 700 s each, w/o vision 310 s,
+    # Replay seconds); evaluate 240 trials at about 6 s each with 2 jobs, 23 min: about 2 h in all.
     "bag_quick": _BAG_QUICK,
 }
 

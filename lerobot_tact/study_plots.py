@@ -58,7 +58,7 @@ GROUPS: dict[str, tuple[str, tuple[tuple[str, str], ...]]] = {
             ("lift_unseen", "unseen 0.35 m"),
         ),
     ),
-    "S5_bag_hug": ("Sec. V: soft bag held with both arms and the chest", (("bag_baseline", "baseline"),)),
+    "S5_bag_hug": ("Sec. V: soft bag hug", (("bag_baseline", "baseline"),)),
 }
 
 
