@@ -394,7 +394,7 @@ PRESETS: dict[str, Preset] = {
     # checkpoint (5 positions x 4 seeds, none a demonstration's: each seed draws the bag's mass, film friction
     # and stuffing, which the camera cannot see). Cost on 2 CPU cores (docs/results/bag_quick_v1): record
     # about 2 min; train about 30 min per seed (TACT and w/o tactile about 700 s each, w/o vision 310 s,
-    # Replay seconds); evaluate 240 trials at about 6 s each with 2 jobs, 23 min: about 2 h in all.
+    # Replay seconds); evaluate 240 trials at about 5 s each with 2 jobs, 21 min: about 2 h in all.
     "bag_quick": _BAG_QUICK,
 }
 
