@@ -56,7 +56,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
         "--max-steps",
         type=int,
         default=150,
-        help="rollout: episode cap [env steps of 0.1 s] (the bag hug's episodes run to about 200)",
+        help="rollout: episode cap [env steps of 0.1 s] (the bag hug's scripted episodes end at 130-150)",
     )
     p.add_argument(
         "--log-missed",
