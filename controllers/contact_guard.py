@@ -96,6 +96,19 @@ class ContactGuardParams:
             )
 
 
+def arm_sides(model: mujoco.MjModel) -> np.ndarray:
+    """(nbody,) the arm each body belongs to: the index of its side in ``SIDES``, or -1 off the arms.
+
+    An arm is a shoulder body's subtree; MuJoCo numbers every body after its parent, so one pass over the
+    bodies hands each its parent's side.
+    """
+    shoulders = {model.body(names.SHOULDER_BODIES[s]).id: i for i, s in enumerate(SIDES)}
+    side_of_body = np.full(model.nbody, -1, dtype=int)
+    for b in range(1, model.nbody):
+        side_of_body[b] = shoulders.get(b, side_of_body[model.body_parentid[b]])
+    return side_of_body
+
+
 def contact_zmp(
     mass: float, gravity: float, com: np.ndarray, forces: np.ndarray, points: np.ndarray, ground_z: float
 ) -> tuple[np.ndarray, float]:
@@ -139,13 +152,7 @@ class ArmContactGuard:
         self.params = params
         self.mass = float(mass)
         self.gravity = float(np.linalg.norm(model.opt.gravity))
-        # An arm is a shoulder body's subtree; MuJoCo numbers every body after its parent, so one pass
-        # over the bodies hands each its parent's side.
-        shoulders = {model.body(names.SHOULDER_BODIES[s]).id: i for i, s in enumerate(SIDES)}
-        side_of_body = np.full(model.nbody, -1, dtype=int)
-        for b in range(1, model.nbody):
-            side_of_body[b] = shoulders.get(b, side_of_body[model.body_parentid[b]])
-        self._geom_side = side_of_body[model.geom_bodyid]
+        self._geom_side = arm_sides(model)[model.geom_bodyid]
         self._geom_robot = model.geom_group == names.ROBOT_GEOM_GROUP  # the skin's convention, too
         self._f6 = np.zeros(6)
         self.reset()

@@ -13,6 +13,7 @@ import mujoco
 import numpy as np
 
 from lerobot_tact.controllers.admittance import AdmittanceParams
+from lerobot_tact.controllers.contact_guard import arm_sides
 from lerobot_tact.controllers.retargeting import Calibration
 from lerobot_tact.controllers.whole_body_controller import WholeBodyController, WholeBodyControllerParams
 from lerobot_tact.envs import gl_backend, names
@@ -37,7 +38,7 @@ from lerobot_tact.envs.scene import (
 )
 from lerobot_tact.envs.skin import Skin
 from lerobot_tact.envs.skin_layout import default_skin_layout
-from lerobot_tact.envs.tasks import TASKS, TaskStatus, bag_lobes
+from lerobot_tact.envs.tasks import TASKS, TaskStatus, bag_lobes, object_geoms
 from lerobot_tact.envs.timing import (
     DEFAULT_CONTROL_HZ,
     ENV_DT,
@@ -468,15 +469,7 @@ class KaleidoBoxEnv(gym.Env):
         if self.model is None:
             raise TactError("call reset() before head_view()")
         m = self.model
-        obj = bag_lobes(m).geoms if self._box_kind == "bag" else [m.geom(names.BOX_GEOM).id]
-        shoulders = {m.body(b).id for b in names.SHOULDER_BODIES.values()}
-
-        def on_arm(body: int) -> bool:
-            while body > 0 and body not in shoulders:
-                body = m.body_parentid[body]
-            return body > 0
-
-        arms = [g for g in range(m.ngeom) if on_arm(int(m.geom_bodyid[g]))]
+        arms = np.flatnonzero(arm_sides(m)[m.geom_bodyid] >= 0)
         r = self._renderer(self.image_size)
         r.update_scene(self.data, names.HEAD_CAMERA, scene_option=self._head_option)
         r.enable_segmentation_rendering()
@@ -486,7 +479,7 @@ class KaleidoBoxEnv(gym.Env):
             r.disable_segmentation_rendering()
         ids = np.where(seg[..., 1] == mujoco.mjtObj.mjOBJ_GEOM, seg[..., 0], -1)
         return {
-            "object": int(np.count_nonzero(np.isin(ids, obj))),
+            "object": int(np.count_nonzero(np.isin(ids, object_geoms(m)))),
             "arms": int(np.count_nonzero(np.isin(ids, arms))),
             "frame": int(ids.size),
         }

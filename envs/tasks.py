@@ -200,6 +200,13 @@ def bag_lobes(model: mujoco.MjModel) -> BagLobes:
     return BagLobes(np.array(geoms), j, model.jnt_qposadr[j].copy(), is_lobe)
 
 
+def object_geoms(model: mujoco.MjModel) -> np.ndarray:
+    """The task object's geom ids: the bag's lobes in a bag scene, else the box's one geom."""
+    if mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, names.BAG_BODY) >= 0:
+        return bag_lobes(model).geoms
+    return np.array([model.geom(names.BOX_GEOM).id])
+
+
 def bag_state(model: mujoco.MjModel, data: mujoco.MjData, lobes: BagLobes) -> dict:
     """Bag quantities: core centre, lowest lobe point, deepest lobe press [m], a lobe at its travel's end.
 

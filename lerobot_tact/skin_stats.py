@@ -218,7 +218,7 @@ def rollout_skin_stats(
     import lerobot_tact  # noqa: F401  (gym ids)
     from lerobot_tact.envs.registration import TASK_GYM_IDS
     from lerobot_tact.envs.skin import TOUCH_CONTACT_THRESHOLD
-    from lerobot_tact.envs.tasks import bag_lobes
+    from lerobot_tact.envs.tasks import object_geoms
     from lerobot_tact.teleop.scripted import BagHugOperator, LiftOperator, ReorientOperator
 
     operators = {"reorient": ReorientOperator, "lift": LiftOperator, "bag_hug": BagHugOperator}
@@ -250,7 +250,7 @@ def rollout_skin_stats(
                 takes_obs = len(inspect.signature(op.act).parameters) >= 2
                 model = base.model
                 layout = base.layout
-                box_geom = bag_lobes(model).geoms if task == "bag_hug" else model.geom("box").id
+                box_geom = object_geoms(model)
                 link_ids = {name: model.body(name).id for name in SKIN_LINKS}
                 link_cells = {n: np.flatnonzero(np.asarray(layout.bodies) == n) for n in SKIN_LINKS}
                 z0 = float(base.data.body("box").xpos[2]) if task == "lift" else 0.0
